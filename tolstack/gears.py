@@ -1,0 +1,167 @@
+"""Spur gear stages and the chain they form: geometry and tolerances.
+
+Gears are numbered along the train as in the paper's Fig. 1: stage 1 is gear 1
+(driving pinion) with gear 2, stage 2 is gear 3 with gear 4; a stage's return
+difference is measured on the shaft of its driven gear.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from tolstack import return_difference as rd
+from tolstack import validation as check
+from tolstack.tolerance import Deviation
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One spur gear pair with its tooth-thickness and centre-distance tolerances.
+
+    Parameters
+    ----------
+    module : float  [mm]
+        Normal module ``m_n``.
+    teeth : (int, int)
+        Teeth of the driving and the driven gear.
+    pressure_angle : float  [deg]
+        Normal pressure angle ``alpha``, in (0, 45).
+    thickness : (Deviation, Deviation)
+        Radial tooth-thickness deviations of the driving and the driven gear [µm],
+        positive where they open the backlash (``E_as``, ``E_ai`` of the paper).
+    centre_distance : Deviation
+        Centre-distance deviation [µm]; ``Deviation.symmetric(f_a)`` for ``±f_a``.
+    """
+
+    module: float
+    teeth: tuple[int, int]
+    pressure_angle: float = 20.0
+    thickness: tuple[Deviation, Deviation] = (Deviation(0.0, 0.0), Deviation(0.0, 0.0))
+    centre_distance: Deviation = Deviation(0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "module", check.positive("module", self.module))
+        if len(self.teeth) != 2:
+            raise ValueError(f"`teeth` = {self.teeth!r}: must be (driving, driven).")
+        teeth = tuple(check.integer_at_least(f"teeth[{i}]", z, 1) for i, z in enumerate(self.teeth))
+        object.__setattr__(self, "teeth", teeth)
+        alpha = check.between("pressure_angle", self.pressure_angle, 0.0, 45.0)
+        object.__setattr__(self, "pressure_angle", alpha)
+        if len(self.thickness) != 2 or not all(isinstance(t, Deviation) for t in self.thickness):
+            raise ValueError(
+                f"`thickness` = {self.thickness!r}: must be two Deviation (driving, driven)."
+            )
+        if not isinstance(self.centre_distance, Deviation):
+            raise ValueError(f"`centre_distance` = {self.centre_distance!r}: must be a Deviation.")
+
+    @property
+    def ratio(self) -> float:
+        """Speed ratio ``z_driven / z_driving``."""
+        return self.teeth[1] / self.teeth[0]
+
+    @property
+    def pitch_radii(self) -> tuple[float, float]:
+        """Pitch radii ``m z / 2`` of driving and driven gear [mm]."""
+        return tuple(self.module * z / 2.0 for z in self.teeth)
+
+    @property
+    def base_radii(self) -> tuple[float, float]:
+        """Base radii ``r cos(alpha)`` [mm]."""
+        c = math.cos(math.radians(self.pressure_angle))
+        return tuple(r * c for r in self.pitch_radii)
+
+    @property
+    def contact_ratio(self) -> float:
+        """Transverse contact ratio of standard teeth (addendum = module, no shift).
+
+        .. math:: \\varepsilon_\\alpha = \\frac{\\sqrt{r_{a1}^2 - r_{b1}^2}
+                  + \\sqrt{r_{a2}^2 - r_{b2}^2} - a \\sin\\alpha}{\\pi m \\cos\\alpha}
+        """
+        alpha = math.radians(self.pressure_angle)
+        paths = sum(
+            math.sqrt((r + self.module) ** 2 - rb**2)
+            for r, rb in zip(self.pitch_radii, self.base_radii, strict=True)
+        )
+        a = sum(self.pitch_radii)
+        return (paths - a * math.sin(alpha)) / (math.pi * self.module * math.cos(alpha))
+
+    @property
+    def tolerances(self) -> dict[str, Deviation]:
+        """The stage's toleranced inputs by local name."""
+        return {
+            "driving.thickness": self.thickness[0],
+            "driven.thickness": self.thickness[1],
+            "centre_distance": self.centre_distance,
+        }
+
+    def half_gap(self, backlash_um) -> np.ndarray:
+        """Line-of-action half-gap ``b = j_t cos(alpha) / 2`` [m] of a circumferential
+        backlash ``j_t`` [µm]: the dead-zone half-width of the dynamics (MODEL.md §2)."""
+        c = math.cos(math.radians(self.pressure_angle))
+        return np.asarray(backlash_um, dtype=float) * c / 2.0 * 1e-6
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A train of stages, driving end first; the output is the last driven shaft."""
+
+    stages: tuple[Stage, ...]
+
+    def __init__(self, stages):
+        stages = tuple(stages)
+        if not stages or not all(isinstance(s, Stage) for s in stages):
+            raise ValueError(f"`stages` = {stages!r}: must be a non-empty sequence of Stage.")
+        object.__setattr__(self, "stages", stages)
+
+    @property
+    def ratio(self) -> float:
+        """Overall speed ratio (product of the stage ratios)."""
+        return math.prod(s.ratio for s in self.stages)
+
+    @property
+    def output_factors(self) -> tuple[float, ...]:
+        """Factor carrying each stage's driven-shaft angle to the output shaft:
+        ``1 / (ratios of the stages after it)``."""
+        ratios = [s.ratio for s in self.stages]
+        return tuple(1.0 / math.prod(ratios[k + 1 :]) for k in range(len(ratios)))
+
+    def tolerance_names(self) -> list[str]:
+        """Chain-wide names ``stage1.gear1.thickness``, ..., ``stage1.centre_distance``."""
+        names = []
+        for k, _ in enumerate(self.stages):
+            g = 2 * k + 1
+            names += [
+                f"stage{k + 1}.gear{g}.thickness",
+                f"stage{k + 1}.gear{g + 1}.thickness",
+                f"stage{k + 1}.centre_distance",
+            ]
+        return names
+
+    def return_difference(self, constant: float = rd.PAPER_CONSTANT) -> rd.ReturnDifference:
+        """Closed-form return difference at the output shaft (paper §3.1, MODEL.md §1)."""
+        return rd.chain_return_difference(self, constant)
+
+    def sample(
+        self, n: int, seed: int, method: str = "lhs", constant: float = rd.PAPER_CONSTANT
+    ) -> pd.DataFrame:
+        """Monte Carlo of the chain's return difference; one row a sample.
+
+        Columns: every sampled deviation ``<name>_um``, each stage's circumferential
+        backlash ``stageK.backlash_um`` and return difference on its driven shaft
+        ``stageK.return_difference_arcmin``, and the chain's ``return_difference_arcmin``
+        at the output shaft. See :func:`tolstack.return_difference.sample_chain`.
+        """
+        return rd.sample_chain(self, n, seed, method, constant)
+
+    def half_gaps(self, samples: pd.DataFrame) -> np.ndarray:
+        """Line-of-action half-gaps [m], shape (n, stages), of sampled backlash."""
+        return np.column_stack(
+            [
+                s.half_gap(samples[f"stage{k + 1}.backlash_um"].to_numpy())
+                for k, s in enumerate(self.stages)
+            ]
+        )

@@ -1,0 +1,48 @@
+"""Sampling plans on the unit hypercube: plain random, Latin hypercube, scrambled Sobol.
+
+One seed gives the same numbers on any machine: every plan draws from
+``numpy.random.default_rng(seed)`` (PCG64), never from global state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import qmc
+
+from tolstack import validation as check
+
+METHODS = ("random", "lhs", "sobol")
+_EDGE = 2.0**-53  # keeps inverse CDFs finite at the plan's 0 and 1
+
+
+def unit_sample(n: int, d: int, seed: int, method: str = "lhs") -> np.ndarray:
+    """Return ``n`` points of a ``d``-dimensional plan in the open unit cube.
+
+    Parameters
+    ----------
+    n : int
+        Number of points, at least 2. Sobol plans are balanced only at powers of two
+        (scipy warns otherwise).
+    d : int
+        Dimension (number of uncertain inputs).
+    seed : int
+        Seed of ``numpy.random.default_rng``.
+    method : {"random", "lhs", "sobol"}
+        Plain Monte Carlo, Latin hypercube (``scipy.stats.qmc.LatinHypercube``) or
+        scrambled Sobol (``scipy.stats.qmc.Sobol``).
+
+    Returns
+    -------
+    ndarray, shape (n, d)
+    """
+    n = check.integer_at_least("n", n, 2)
+    d = check.integer_at_least("d", d, 1)
+    check.one_of("method", method, METHODS)
+    rng = np.random.default_rng(seed)
+    if method == "random":
+        u = rng.random((n, d))
+    elif method == "lhs":
+        u = qmc.LatinHypercube(d, rng=rng).random(n)
+    else:
+        u = qmc.Sobol(d, scramble=True, rng=rng).random(n)
+    return np.clip(u, _EDGE, 1.0 - _EDGE)
