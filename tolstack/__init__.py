@@ -1,5 +1,6 @@
 """tolstack: gear tolerances to return difference, backlash dynamics and decisions."""
 
+from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
 from tolstack.gears import Chain, Stage
 from tolstack.reference import reference_chain
 from tolstack.return_difference import (
@@ -9,8 +10,10 @@ from tolstack.return_difference import (
     Spread,
     return_difference,
 )
+from tolstack.simulate import simulate
 from tolstack.summary import summarize, wilson_interval
 from tolstack.tolerance import Deviation
+from tolstack.train import DriveTrain, reference_drive
 
 __all__ = [
     "EXACT_CONSTANT",
@@ -24,4 +27,11 @@ __all__ = [
     "return_difference",
     "summarize",
     "wilson_interval",
+    "DriveTrain",
+    "Experiment",
+    "SpeedStartup",
+    "Step",
+    "TorquePulse",
+    "reference_drive",
+    "simulate",
 ]

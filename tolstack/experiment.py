@@ -1,0 +1,141 @@
+"""The excitations of a simulation: what the motor does and what the load feels.
+
+Torques are sums of Adams ``STEP`` terms as the paper writes them (MODEL.md §3) plus a
+constant; positive load torque opposes positive (driving) rotation of the load.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tolstack import validation as check
+
+MOTOR_MODES = ("fixed", "speed", "torque")
+
+
+@dataclass(frozen=True)
+class Step:
+    """Adams ``STEP(time, t0, h0, t1, h1)``: ``h0`` before ``t0`` [s], ``h1`` after
+    ``t1`` [s], the cubic ``h0 + (h1 - h0) D^2 (3 - 2D)`` between; values in N m."""
+
+    t0: float
+    h0: float
+    t1: float
+    h1: float
+
+    def __post_init__(self):
+        for name in ("t0", "h0", "t1", "h1"):
+            check.finite(name, getattr(self, name))
+        if not self.t1 > self.t0:
+            raise ValueError(f"`t1` = {self.t1!r}: must be > `t0` = {self.t0!r} (s).")
+
+    def __call__(self, t):
+        """Value [N m] at times ``t`` [s]."""
+        d = np.clip((np.asarray(t, dtype=float) - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
+        return self.h0 + (self.h1 - self.h0) * d * d * (3.0 - 2.0 * d)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A simulated experiment: duration, output interval, motor and load excitation.
+
+    Parameters
+    ----------
+    duration : float  [s]
+        A whole multiple of ``output_dt``.
+    output_dt : float  [s]
+        Interval of the decimated traces.
+    motor : {"fixed", "speed", "torque"}
+        ``fixed``: ``theta0 = 0``; ``speed``: ``theta0 = motor_speed * t`` from a train
+        at rest; ``torque``: the motor is a free inertia driven by the motor torque.
+    motor_speed : float  [rad/s]
+    motor_torque_constant, load_torque_constant : float  [N m]
+    motor_torque_steps, load_torque_steps : tuple of Step
+    """
+
+    duration: float
+    output_dt: float
+    motor: str = "fixed"
+    motor_speed: float = 0.0
+    motor_torque_constant: float = 0.0
+    motor_torque_steps: tuple[Step, ...] = ()
+    load_torque_constant: float = 0.0
+    load_torque_steps: tuple[Step, ...] = ()
+
+    def __post_init__(self):
+        duration = check.positive("duration", self.duration)
+        output_dt = check.positive("output_dt", self.output_dt)
+        points = duration / output_dt
+        if abs(points - round(points)) > 1e-9 * points:
+            raise ValueError(
+                f"`duration` = {self.duration!r}: must be a whole multiple of "
+                f"`output_dt` = {self.output_dt!r} s."
+            )
+        check.one_of("motor", self.motor, MOTOR_MODES)
+        for name in ("motor_speed", "motor_torque_constant", "load_torque_constant"):
+            check.finite(name, getattr(self, name))
+        for name in ("motor_torque_steps", "load_torque_steps"):
+            steps = tuple(getattr(self, name))
+            if not all(isinstance(s, Step) for s in steps):
+                raise ValueError(f"`{name}` = {steps!r}: must be a sequence of Step.")
+            object.__setattr__(self, name, steps)
+
+    @property
+    def output_points(self) -> int:
+        """Number of output intervals ``duration / output_dt``."""
+        return round(self.duration / self.output_dt)
+
+    def load_torque(self, t):
+        """Load torque [N m] at times ``t`` [s]."""
+        return self.load_torque_constant + sum((s(t) for s in self.load_torque_steps), 0.0 * t)
+
+    def motor_torque(self, t):
+        """Motor torque [N m] at times ``t`` [s] (used in ``motor="torque"`` only)."""
+        return self.motor_torque_constant + sum((s(t) for s in self.motor_torque_steps), 0.0 * t)
+
+
+class SpeedStartup(Experiment):
+    """Paper experiment 1: the motor turns at ``omega`` [rad/s] from rest.
+
+    Defaults are the paper's: 1 rpm for 50 s with an output every 5 ms (10,000 points).
+    """
+
+    def __init__(
+        self,
+        omega: float = 0.10472,
+        duration: float = 50.0,
+        output_dt: float = 5e-3,
+        load_torque: float = 0.0,
+    ):
+        super().__init__(
+            duration=duration,
+            output_dt=output_dt,
+            motor="speed",
+            motor_speed=omega,
+            load_torque_constant=load_torque,
+        )
+
+
+class TorquePulse(Experiment):
+    """Paper experiment 2: a fixed motor and a load torque pulse
+    ``torque * (STEP(t, on0, 0, on1, 1) + STEP(t, off0, 0, off1, -1))``.
+
+    Defaults are the paper's: 1 N m on over (0, 1 ms), off over (2 s, 2.001 s), 15 s,
+    output every 0.5 ms (30,000 points).
+    """
+
+    def __init__(
+        self,
+        torque: float = 1.0,
+        on: tuple[float, float] = (0.0, 0.001),
+        off: tuple[float, float] = (2.0, 2.001),
+        duration: float = 15.0,
+        output_dt: float = 5e-4,
+    ):
+        torque = check.finite("torque", torque)
+        steps = (Step(on[0], 0.0, on[1], torque), Step(off[0], 0.0, off[1], -torque))
+        super().__init__(
+            duration=duration, output_dt=output_dt, motor="fixed", load_torque_steps=steps
+        )

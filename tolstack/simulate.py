@@ -1,0 +1,218 @@
+"""Run the dynamics of a train under an experiment for many backlash realizations.
+
+The API side of the kernel: validates, builds the parameter rows and initial states,
+derives the step from the stability limit, calls
+:func:`tolstack.kernel.ensemble.integrate` and labels the result as an
+``xarray.Dataset``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import xarray as xr
+
+from tolstack import validation as check
+from tolstack.experiment import Experiment
+from tolstack.kernel import layout as L
+from tolstack.kernel.ensemble import integrate
+from tolstack.train import BACKLASH_MODELS, MESH_MODELS, DriveTrain
+
+_BODY = ("motor", "gear 1", "gear 2", "gear 3", "gear 4", "load")
+CHANNELS = {
+    **{f"theta{i}": (L.CH_ANGLE + i, "rad", f"{b} angle") for i, b in enumerate(_BODY)},
+    **{f"omega{i}": (L.CH_SPEED + i, "rad/s", f"{b} speed") for i, b in enumerate(_BODY)},
+    **{
+        f"y{i}": (L.CH_Y + i - 1, "m", f"gear {i} centre displacement along the line of action")
+        for i in range(1, 5)
+    },
+    **{
+        f"ydot{i}": (L.CH_YDOT + i - 1, "m/s", f"gear {i} centre velocity along the line of action")
+        for i in range(1, 5)
+    },
+    "delta1": (L.CH_DELTA1, "m", "stage 1 mesh deflection (dynamic transmission error)"),
+    "delta2": (L.CH_DELTA2, "m", "stage 2 mesh deflection (dynamic transmission error)"),
+    "force1": (L.CH_FORCE1, "N", "stage 1 mesh force"),
+    "force2": (L.CH_FORCE2, "N", "stage 2 mesh force"),
+    "contact1": (L.CH_CONTACT1, "1", "stage 1 contact: +1 drive flank, 0 gap, -1 back flank"),
+    "contact2": (L.CH_CONTACT2, "1", "stage 2 contact: +1 drive flank, 0 gap, -1 back flank"),
+}
+METRICS = {
+    "dte_peak1": (L.DTE_PEAK1, "m", "peak |stage 1 mesh deflection|"),
+    "dte_peak2": (L.DTE_PEAK2, "m", "peak |stage 2 mesh deflection|"),
+    "dte_rms1": (L.DTE_RMS1, "m", "RMS stage 1 mesh deflection"),
+    "dte_rms2": (L.DTE_RMS2, "m", "RMS stage 2 mesh deflection"),
+    "contact_losses1": (L.LOSSES1, "1", "stage 1 contact losses"),
+    "contact_losses2": (L.LOSSES2, "1", "stage 2 contact losses"),
+    "impacts1": (L.IMPACTS1, "1", "stage 1 impacts (gap closed)"),
+    "impacts2": (L.IMPACTS2, "1", "stage 2 impacts (gap closed)"),
+    "force_peak1": (L.FORCE_PEAK1, "N", "peak |stage 1 mesh force|"),
+    "force_peak2": (L.FORCE_PEAK2, "N", "peak |stage 2 mesh force|"),
+}
+STATUS = ("ok", "non-finite", "diverged")
+GAP_POSITIONS = {"centred": 0.0, "drive": 1.0, "back": -1.0}
+_MOTOR = {"fixed": L.MOTOR_FIXED, "speed": L.MOTOR_SPEED, "torque": L.MOTOR_TORQUE}
+
+
+def simulate(
+    train: DriveTrain,
+    experiment: Experiment,
+    backlash,
+    gap_position="centred",
+    dt: float | None = None,
+    channels=None,
+) -> xr.Dataset:
+    """Simulate ``experiment`` on ``train`` for every row of ``backlash``.
+
+    Parameters
+    ----------
+    train : DriveTrain
+        Fields may hold one row per realization (shape ``(n, k)``).
+    experiment : Experiment
+    backlash : array_like, shape (n, 2)  [m]
+        Line-of-action half-gaps ``b`` of stage 1 and 2 (``Chain.half_gaps``), >= 0.
+    gap_position : {"centred", "drive", "back"} or array_like, shape (n, 2) or (2,)
+        Initial mesh deflection as a fraction of the half-gap, in [-1, 1]: +1 on the
+        drive flank, -1 on the back flank.
+    dt : float, optional  [s]
+        RK4 step; default ``train.stable_dt()``. Refused beyond the stability limit.
+        It is shortened to divide ``output_dt``.
+    channels : sequence of str, optional
+        Traces to keep (names of :data:`CHANNELS`); default all; ``()`` keeps none.
+
+    Returns
+    -------
+    xarray.Dataset
+        Traces on ``(realization, time)``; metrics, ``status`` (0 ok, 1 non-finite,
+        2 diverged) and the half-gaps on ``realization`` alone, so that
+        ``ds.drop_dims("time").to_dataframe()`` is one row a realization.
+    """
+    if not isinstance(train, DriveTrain):
+        raise ValueError(f"`train` = {train!r}: must be a DriveTrain.")
+    if not isinstance(experiment, Experiment):
+        raise ValueError(f"`experiment` = {experiment!r}: must be an Experiment.")
+    gaps = np.asarray(backlash, dtype=float)
+    if gaps.ndim != 2 or gaps.shape[1] != 2 or gaps.shape[0] < 1:
+        raise ValueError(f"`backlash` = array of shape {gaps.shape}: must have shape (n, 2).")
+    n = gaps.shape[0]
+    gaps = check.array("backlash", gaps, (n, 2), "non_negative")
+    rows = train.realizations
+    if rows is not None and rows != n:
+        raise ValueError(f"`train` has {rows} per-realization rows but `backlash` has {n}.")
+    position = _gap_position(gap_position, n)
+    names = list(CHANNELS) if channels is None else list(channels)
+    for name in names:
+        check.one_of("channels", name, tuple(CHANNELS))
+
+    motor = "free" if experiment.motor == "torque" else "fixed"
+    step = _step(train, experiment, motor, dt)
+    every = round(experiment.output_dt / step)
+    n_out = experiment.output_points
+    params = train.parameters(n)
+    params[:, L.B1 : L.B2 + 1] = gaps
+    x0 = _initial_state(params, position, experiment)
+    out = np.empty((n, len(names), n_out + 1))
+    metrics = np.empty((n, L.NMETRIC))
+    status = np.empty(n, dtype=np.int8)
+    integrate(
+        x0,
+        params,
+        MESH_MODELS[train.mesh_stiffness_model],
+        train.fourier_harmonics,
+        BACKLASH_MODELS[train.backlash_model],
+        _MOTOR[experiment.motor],
+        experiment.motor_torque_constant,
+        _steps(experiment.motor_torque_steps),
+        experiment.load_torque_constant,
+        _steps(experiment.load_torque_steps),
+        step,
+        n_out * every,
+        every,
+        np.array([CHANNELS[c][0] for c in names], np.int64),
+        out,
+        metrics,
+        status,
+    )
+    return _dataset(names, out, metrics, status, gaps, step, every, experiment, train)
+
+
+def _gap_position(value, n):
+    if isinstance(value, str):
+        check.one_of("gap_position", value, tuple(GAP_POSITIONS))
+        value = GAP_POSITIONS[value]
+    a = check.array("gap_position", value, (n, 2))
+    if np.any(np.abs(a) > 1.0):
+        raise ValueError(f"`gap_position` = {a.max()!r}: every element must lie in [-1, 1].")
+    return a
+
+
+def _step(train, experiment, motor, dt):
+    limit = train.stability_limit(motor)
+    if dt is None:
+        dt = train.stable_dt(motor)
+    else:
+        dt = check.positive("dt", dt)
+        if dt > limit:
+            raise ValueError(
+                f"`dt` = {dt!r}: must be <= the RK4 stability limit {limit:.4g} s "
+                f"(2.6 / max|eigenvalue| of the engaged train)."
+            )
+    return experiment.output_dt / math.ceil(experiment.output_dt / dt * (1 - 1e-12))
+
+
+def _steps(steps) -> np.ndarray:
+    return np.array([[s.t0, s.h0, s.t1, s.h1] for s in steps], dtype=float).reshape(-1, 4)
+
+
+def _initial_state(params, position, experiment):
+    """States at rest with each mesh deflected by ``position * b``: gear 1 at 0, the
+    intermediate and output shafts untwisted."""
+    x0 = np.zeros((params.shape[0], L.NSTATE))
+    d1 = position[:, 0] * params[:, L.B1]
+    d2 = position[:, 1] * params[:, L.B2]
+    x0[:, L.TH2] = -d1 / params[:, L.RB2]
+    x0[:, L.TH3] = x0[:, L.TH2]
+    x0[:, L.TH4] = (params[:, L.RB3] * x0[:, L.TH3] - d2) / params[:, L.RB4]
+    x0[:, L.TH5] = x0[:, L.TH4]
+    if experiment.motor == "speed":
+        x0[:, L.NDOF + L.TH0] = experiment.motor_speed
+    return x0
+
+
+def _dataset(names, out, metrics, status, gaps, dt, every, experiment, train):
+    n, _, n_t = out.shape
+    coords = {
+        "realization": np.arange(n),
+        "time": ("time", np.arange(n_t) * experiment.output_dt, {"units": "s"}),
+    }
+    data = {}
+    for j, name in enumerate(names):
+        _, units, long_name = CHANNELS[name]
+        data[name] = (
+            ("realization", "time"),
+            out[:, j, :],
+            {"units": units, "long_name": long_name},
+        )
+    for name, (k, units, long_name) in METRICS.items():
+        data[name] = ("realization", metrics[:, k], {"units": units, "long_name": long_name})
+    data["status"] = (
+        "realization",
+        status,
+        {
+            "flag_values": list(range(len(STATUS))),
+            "flag_meanings": " ".join(s.replace("-", "_") for s in STATUS),
+        },
+    )
+    data["half_gap1"] = ("realization", gaps[:, 0], {"units": "m", "long_name": "stage 1 half-gap"})
+    data["half_gap2"] = ("realization", gaps[:, 1], {"units": "m", "long_name": "stage 2 half-gap"})
+    attrs = {
+        "dt": dt,
+        "dt_units": "s",
+        "steps": experiment.output_points * every,
+        "output_every": every,
+        "motor": experiment.motor,
+        "mesh_stiffness_model": train.mesh_stiffness_model,
+        "backlash_model": train.backlash_model,
+    }
+    return xr.Dataset(data, coords=coords, attrs=attrs)
