@@ -50,15 +50,17 @@ def stiffness(phase, k_single, k_double, share, model, a, b):
 def force(delta, ddelta, k, c, gap, pinion_angle, idle_angle, model):
     """Mesh force [N] along the line of action and the contact state.
 
-    Dead zone (``model`` 0): no force while ``|delta| <= gap``, else
+    Dead zone (``model`` 0): no force while ``|delta| < gap``, else
     ``k (delta -+ gap) + c ddelta``; contact +1 on the drive flank, -1 on the back
-    flank, 0 in the gap. Paper (1): ``k delta + c ddelta`` once the pinion has turned
-    past ``idle_angle``, zero before. None (2): ``k delta + c ddelta``, always in contact.
+    flank, 0 in the gap. At ``|delta| = gap`` the elastic part is zero either way;
+    counting that point as contact makes ``gap = 0`` the linear model exactly.
+    Paper (1): ``k delta + c ddelta`` once the pinion has turned past ``idle_angle``,
+    zero before. None (2): ``k delta + c ddelta``, always in contact.
     """
     if model == BACKLASH_DEAD_ZONE:
-        if delta > gap:
+        if delta >= gap:
             return k * (delta - gap) + c * ddelta, 1.0
-        if delta < -gap:
+        if delta <= -gap:
             return k * (delta + gap) + c * ddelta, -1.0
         return 0.0, 0.0
     if model == BACKLASH_PAPER:

@@ -1,0 +1,350 @@
+"""The dynamics against independent truth: matrix exponential, eigen-solve vs FFT,
+energy conservation, static equilibrium, scipy's DOP853, and hand-computed STEP values."""
+
+import math
+
+import numba
+import numpy as np
+import pytest
+from scipy import integrate, linalg
+
+import tolstack as ts
+from tests import reference_model as ref
+from tolstack.kernel import layout as L
+from tolstack.kernel.ensemble import integrate as kernel_integrate
+from tolstack.kernel.excitation import adams_step
+
+STATE = (
+    [f"theta{i}" for i in range(6)]
+    + [f"y{i}" for i in range(1, 5)]
+    + [f"omega{i}" for i in range(6)]
+    + [f"ydot{i}" for i in range(1, 5)]
+)
+GAP = 20e-6  # m, a typical half-gap of the reference drive
+
+
+def states(ds, r=0):
+    return np.stack([ds[c].values[r] for c in STATE])
+
+
+def linear_train(**change):
+    train = ts.reference_drive().replace(
+        mesh_stiffness_model="constant", backlash_model="none", coulomb_friction=np.zeros(6)
+    )
+    return train.replace(**change)
+
+
+def conservative_train(backlash_model):
+    return ts.reference_drive().replace(
+        mesh_stiffness_model="constant",
+        backlash_model=backlash_model,
+        shaft_damping=np.zeros(3),
+        bearing_damping=np.zeros(4),
+        mesh_damping_ratio=np.zeros(2),
+        viscous_friction=np.zeros(6),
+        coulomb_friction=np.zeros(6),
+    )
+
+
+def test_rk4_error_against_expm_falls_16x_when_dt_halves():
+    train = linear_train()
+    exp = ts.Experiment(duration=1e-3, output_dt=1e-4)
+    gaps = np.full((1, 2), GAP)
+    P = ref.named(train, gaps[0])
+    A = ref.jacobian(P)
+    errors = []
+    # omega_max dt = 0.15 and 0.08 for the 61.5 kHz mode: RK4's asymptotic regime
+    for dt in (4e-7, 2e-7):
+        ds = ts.simulate(train, exp, gaps, gap_position="drive", dt=dt)
+        x = states(ds)
+        x0 = x[:, 0]
+        exact = np.stack([linalg.expm(A * t) @ x0 for t in ds.time.values], axis=1)
+        scale = np.abs(exact).max(axis=1, keepdims=True) + 1e-30
+        errors.append(np.abs((x - exact) / scale).max())
+    ratio = errors[0] / errors[1]
+    assert 1e-9 < errors[0] < 1e-2
+    assert 13.0 < ratio < 19.0, (errors, ratio)
+
+
+def test_natural_frequencies_match_free_vibration_spectrum():
+    train = conservative_train("none")
+    f_modes = train.natural_frequencies()
+    dt = 5e-7  # s: omega_max dt = 0.19, RK4's frequency error below 1e-5
+    exp = ts.Experiment(duration=0.2, output_dt=8 * dt)
+    ds = ts.simulate(
+        train,
+        exp,
+        np.full((1, 2), GAP),
+        gap_position="drive",
+        dt=dt,
+        channels=["delta1", "delta2", "y1", "y3", "theta2", "theta4"],
+    )
+    signals = [ds[c].values[0] for c in ds.data_vars if "time" in ds[c].dims]
+    window = np.hanning(signals[0].size)
+    power = sum(np.abs(np.fft.rfft((s - s.mean()) * window)) ** 2 / np.var(s) for s in signals)
+    freq = np.fft.rfftfreq(signals[0].size, exp.output_dt)
+    df = freq[1]
+    peaks = [
+        i
+        for i in range(2, power.size - 1)
+        if power[i] > power[i - 1] and power[i] > power[i + 1] and freq[i] > 100.0
+    ]
+    top = sorted(peaks, key=lambda i: power[i], reverse=True)[:5]
+    for i in top:
+        nearest = f_modes[np.argmin(np.abs(f_modes - freq[i]))]
+        assert abs(freq[i] - nearest) < 2 * df, (freq[i], f_modes)
+    # the two highest (mesh) modes are among the peaks
+    for f in f_modes[-2:]:
+        assert min(abs(freq[i] - f) for i in peaks) < 2 * df
+
+
+def _energy_drift(backlash_model, dt):
+    """Largest relative change of the energy after a 1 ms motor torque pulse (which
+    puts the energy in) of a train without damping and friction."""
+    train = conservative_train(backlash_model)
+    exp = ts.Experiment(
+        duration=0.008,
+        output_dt=1e-5,
+        motor="torque",
+        motor_torque_steps=(ts.Step(0.0, 0.0, 5e-4, 0.02), ts.Step(5e-4, 0.0, 1e-3, -0.02)),
+    )
+    gaps = np.full((1, 2), GAP)
+    ds = ts.simulate(train, exp, gaps, dt=dt)
+    E = ref.energy(ref.named(train, gaps[0]), states(ds))[ds.time.values >= 1e-3]
+    assert E[0] > 1e-6
+    return np.abs(E / E[0] - 1).max(), ds
+
+
+def test_energy_is_conserved_without_damping_and_friction():
+    drift, _ = _energy_drift("none", 2.5e-7)  # omega_max dt = 0.1
+    assert drift < 1e-8
+
+
+def test_energy_with_backlash_is_conserved_to_integrator_accuracy():
+    # each impact is a kink in the force law, where RK4 loses orders: the drift is
+    # small and falls with dt
+    coarse, ds = _energy_drift("dead_zone", 2.5e-7)
+    fine, _ = _energy_drift("dead_zone", 1.25e-7)
+    assert ds.impacts1.item() >= 1
+    assert coarse < 5e-5
+    assert fine < coarse / 3
+
+
+def test_constant_load_torque_on_fixed_motor_settles_to_static_deflection():
+    viscous = np.zeros(6)
+    viscous[5] = 120.0  # N m s/rad: damps the 2.7 Hz load mode (zeta 0.7) within the run
+    train = ts.reference_drive().replace(
+        mesh_stiffness_model="constant", coulomb_friction=np.zeros(6), viscous_friction=viscous
+    )
+    T = 0.5  # N m
+    exp = ts.Experiment(duration=2.0, output_dt=1e-3, load_torque_constant=T)
+    gaps = np.array([[GAP, 1.5 * GAP]])
+    ds = ts.simulate(train, exp, gaps, channels=[f"theta{i}" for i in range(6)] + ["y4"])
+    P = ref.named(train.replace(backlash_model="none"), gaps[0])
+    A = ref.jacobian(P)
+    K = -A[10:, :10] * np.r_[P["J"], P["m"]][:, None]  # stiffness rows of M q'' = -K q
+    f = np.zeros(10)
+    f[5] = -T
+    q = np.zeros(10)
+    q[1:] = np.linalg.solve(K[1:, 1:], f[1:])
+    rb = P["rb"]
+    # the load is pushed backwards, so both meshes close their gaps on the drive flank
+    # (delta = delta_linear + b): a rigid shift of shafts 2-5
+    shift2 = -gaps[0, 0] / rb[1]
+    shift4 = (rb[2] * shift2 - gaps[0, 1]) / rb[3]
+    q[2] += shift2
+    q[3] += shift2
+    q[4] += shift4
+    q[5] += shift4
+    final = np.array([ds[f"theta{i}"].values[0, -1] for i in range(6)])
+    assert final[5] == pytest.approx(q[5], rel=1e-6)
+    np.testing.assert_allclose(final[1:], q[1:6], rtol=1e-5)
+
+
+def test_zero_backlash_reproduces_the_linear_model_exactly():
+    exp = ts.TorquePulse(duration=0.05, output_dt=1e-4, off=(0.02, 0.021))
+    dead = ts.simulate(ts.reference_drive(), exp, np.zeros((1, 2)))
+    linear = ts.simulate(ts.reference_drive().replace(backlash_model="none"), exp, np.zeros((1, 2)))
+    for c in ("theta5", "delta1", "delta2", "force2", "y3"):
+        np.testing.assert_array_equal(dead[c].values, linear[c].values)
+
+
+def test_nonlinear_run_with_backlash_agrees_with_dop853():
+    train = ts.reference_drive()
+    omega = 10.0  # rad/s: crosses both gaps and several stiffness changes in 12 ms
+    exp = ts.SpeedStartup(omega=omega, duration=0.012, output_dt=1e-4)
+    gaps = np.array([[GAP, 0.5 * GAP]])
+    P = ref.named(train, gaps[0])
+    errors = []
+    for factor in (4, 8):
+        ds = ts.simulate(train, exp, gaps, dt=train.stable_dt() / factor)
+        x = states(ds)
+        if factor == 4:
+            assert ds.impacts1.item() >= 1 and ds.impacts2.item() >= 1
+            sol = integrate.solve_ivp(
+                ref.rhs,
+                (0.0, exp.duration),
+                x[:, 0],
+                method="DOP853",
+                rtol=1e-12,
+                atol=1e-16,
+                t_eval=ds.time.values,
+                args=(P, omega),
+            )
+            assert sol.success
+        errors.append(
+            max(np.abs(x[i] - sol.y[i]).max() / np.abs(sol.y[i]).max() for i in range(1, 6))
+        )
+    # stiffness jumps and impacts make the system non-smooth: RK4 converges at about
+    # second order here, not fourth
+    assert errors[1] < 5e-5
+    assert errors[1] < errors[0] / 3
+
+
+def test_bit_identical_for_thread_counts_and_permutations():
+    exp = ts.TorquePulse(duration=0.02, output_dt=1e-4, off=(0.01, 0.011))
+    gaps = np.linspace(0.0, 40e-6, 10).reshape(5, 2)
+    train = ts.reference_drive()
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = ts.simulate(train, exp, gaps)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = ts.simulate(train, exp, gaps)
+    finally:
+        numba.set_num_threads(before)
+    perm = np.array([3, 0, 4, 1, 2])
+    shuffled = ts.simulate(train, exp, gaps[perm])
+    for c in ("theta5", "delta1", "force2", "dte_rms2", "impacts1"):
+        np.testing.assert_array_equal(one[c].values, two[c].values)
+        np.testing.assert_array_equal(one[c].values[perm], shuffled[c].values)
+
+
+def test_adams_step_at_hand_computed_points():
+    # STEP(x, 0, 0, 0.001, 1): D = x / 0.001, value D^2 (3 - 2 D)
+    for x, expected in (
+        (-1.0, 0.0),
+        (0.0, 0.0),
+        (0.00025, 0.0625 * 2.5),
+        (0.0005, 0.5),
+        (0.00075, 0.5625 * 1.5),
+        (0.001, 1.0),
+        (5.0, 1.0),
+    ):
+        assert adams_step(x, 0.0, 0.0, 0.001, 1.0) == pytest.approx(expected, abs=1e-15)
+        assert ts.Step(0.0, 0.0, 0.001, 1.0)(x) == pytest.approx(expected, abs=1e-15)
+    pulse = ts.TorquePulse()
+    # paper: step(time,0,0,0.001,1) + step(time,2,0,2.001,-1)
+    np.testing.assert_allclose(
+        pulse.load_torque(np.array([0.0005, 1.0, 2.0005, 3.0])), [0.5, 1.0, 0.5, 0.0], atol=1e-12
+    )
+
+
+def test_unstable_dt_is_refused_with_the_limit():
+    train = ts.reference_drive()
+    limit = train.stability_limit()
+    with pytest.raises(ValueError, match=r"`dt` = .*stability limit 6\.72\de-06 s"):
+        ts.simulate(
+            train, ts.TorquePulse(duration=0.01, output_dt=1e-3), np.zeros((1, 2)), dt=1.5 * limit
+        )
+    assert train.stable_dt() <= 0.5 * limit
+
+
+def test_stability_limit_is_real():
+    # just below the limit RK4 stays bounded, 30% above it the kernel flags divergence
+    train = conservative_train("none")
+    exp = ts.Experiment(duration=2e-3, output_dt=2e-3)
+    ok = ts.simulate(
+        train,
+        exp,
+        np.full((1, 2), GAP),
+        gap_position="drive",
+        dt=0.98 * train.stability_limit(),
+        channels=(),
+    )
+    assert ok.status.item() == 0
+    bad = _raw(train, exp, 1.3 * train.stability_limit())
+    assert bad[2][0] in (L.DIVERGED, L.NON_FINITE)
+    assert np.isnan(bad[0][0, 0, -1]) and np.isnan(bad[1][0]).all()
+
+
+def _raw(train, exp, dt):
+    """Call the kernel directly, past the API's refusal, to see its status flags."""
+    params = train.parameters(1)
+    params[:, L.B1 : L.B2 + 1] = GAP
+    x0 = np.zeros((1, L.NSTATE))
+    x0[0, L.TH2] = -GAP / params[0, L.RB2]
+    n_steps = round(exp.duration / dt)
+    out = np.empty((1, 1, 2))
+    metrics = np.empty((1, L.NMETRIC))
+    status = np.empty(1, np.int8)
+    kernel_integrate(
+        x0,
+        params,
+        L.MESH_CONSTANT,
+        1,
+        L.BACKLASH_NONE,
+        L.MOTOR_FIXED,
+        0.0,
+        np.zeros((0, 4)),
+        0.0,
+        np.zeros((0, 4)),
+        dt,
+        n_steps,
+        n_steps,
+        np.array([L.CH_ANGLE + 5]),
+        out,
+        metrics,
+        status,
+    )
+    return out, metrics, status
+
+
+def test_rectangular_mesh_stiffness_mean_and_first_harmonic():
+    train = ts.reference_drive()
+    exp = ts.SpeedStartup(omega=1.0, duration=2 * math.pi / 18, output_dt=2 * math.pi / 18 / 4000)
+    # prescribed speed, a light load: the mesh stiffness seen over one stage-1 mesh period
+    ds = ts.simulate(
+        train.replace(backlash_model="none"),
+        exp,
+        np.zeros((1, 2)),
+        channels=["theta1", "force1", "delta1"],
+    )
+    k = (ds.force1 / ds.delta1).values[0][1:]
+    ks, kd = train.mesh_stiffness_single[0], train.mesh_stiffness_double[0]
+    share = train.contact_ratio[0] - 1
+    # (force - c delta') / delta is k exactly; the damping part averages out over a period
+    assert np.median(k[k > 0.5 * (ks + kd)]) == pytest.approx(kd, rel=2e-2)
+    assert np.median(k[k < 0.5 * (ks + kd)]) == pytest.approx(ks, rel=2e-2)
+    frac = np.mean(k > 0.5 * (ks + kd))
+    assert frac == pytest.approx(share, abs=0.02)
+
+
+def test_paper_mode_idles_until_the_pinion_turns_the_gap():
+    train = ts.reference_drive().replace(backlash_model="paper")
+    exp = ts.SpeedStartup(omega=10.0, duration=2e-3, output_dt=1e-5)
+    ds = ts.simulate(train, exp, np.full((1, 2), GAP), channels=["theta1", "force1"])
+    idle = 2 * GAP / train.base_radius[0]
+    th1, f1 = ds.theta1.values[0], ds.force1.values[0]
+    assert np.all(f1[th1 <= idle] == 0.0)
+    assert np.all(f1[th1 > idle] != 0.0) and (th1 > idle).any()
+
+
+def test_per_realization_parameters():
+    train = ts.reference_drive()
+    rows = np.outer([1.0, 2.0], train.bearing_stiffness)
+    varied = train.replace(bearing_stiffness=rows)
+    exp = ts.TorquePulse(duration=0.01, output_dt=1e-4, off=(0.005, 0.006))
+    ds = ts.simulate(varied, exp, np.full((2, 2), GAP), gap_position="drive", channels=["y4"])
+    single = ts.simulate(
+        train.replace(bearing_stiffness=rows[1]),
+        exp,
+        np.full((1, 2), GAP),
+        gap_position="drive",
+        dt=ds.dt,
+        channels=["y4"],
+    )
+    np.testing.assert_array_equal(ds.y4.values[1], single.y4.values[0])
+    assert not np.array_equal(ds.y4.values[0], ds.y4.values[1])
+    with pytest.raises(ValueError, match="3 per-realization rows but `backlash` has 2"):
+        ts.simulate(train.replace(mass=np.ones((3, 4))), exp, np.zeros((2, 2)))
