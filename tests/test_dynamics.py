@@ -132,12 +132,12 @@ def test_energy_with_backlash_is_conserved_to_integrator_accuracy():
 
 def test_constant_load_torque_on_fixed_motor_settles_to_static_deflection():
     viscous = np.zeros(6)
-    viscous[5] = 120.0  # N m s/rad: damps the 2.7 Hz load mode (zeta 0.7) within the run
+    viscous[5] = 63.0  # N m s/rad: damps the 1.4 Hz load mode (zeta 0.7) within the run
     train = ts.reference_drive().replace(
         mesh_stiffness_model="constant", coulomb_friction=np.zeros(6), viscous_friction=viscous
     )
     T = 0.5  # N m
-    exp = ts.Experiment(duration=2.0, output_dt=1e-3, load_torque_constant=T)
+    exp = ts.Experiment(duration=3.0, output_dt=1e-3, load_torque_constant=T)
     gaps = np.array([[GAP, 1.5 * GAP]])
     ds = ts.simulate(train, exp, gaps, channels=[f"theta{i}" for i in range(6)] + ["y4"])
     P = ref.named(train.replace(backlash_model="none"), gaps[0])
@@ -195,10 +195,10 @@ def test_nonlinear_run_with_backlash_agrees_with_dop853():
         errors.append(
             max(np.abs(x[i] - sol.y[i]).max() / np.abs(sol.y[i]).max() for i in range(1, 6))
         )
-    # stiffness jumps and impacts make the system non-smooth: RK4 converges at about
-    # second order here, not fourth
-    assert errors[1] < 5e-5
-    assert errors[1] < errors[0] / 3
+    # a step across a jump of the rectangular mesh stiffness integrates the force jump
+    # to first order, so RK4 converges at about first order here, not fourth
+    assert errors[1] < 5e-6
+    assert errors[1] < errors[0] / 1.5
 
 
 def test_bit_identical_for_thread_counts_and_permutations():

@@ -27,15 +27,19 @@ Stiffness
     contact ratio is ISO's c_gamma = c'(0.75 eps + 0.25) = 21.5 N/(mm µm).
     Bearings 2e7 N/m radially per gear (preloaded miniature ball bearings).
     Shafts G J_p / L of steel (G = 79.3 GPa): motor shaft d 4 mm L 20 mm,
-    intermediate shaft d 6 mm L 15 mm, output shaft d 10 mm L 50 mm.
+    intermediate shaft d 6 mm L 15 mm. The load hangs on a torsionally soft output
+    coupling of 400 N m/rad (a bellows coupling to the appendage), so that the paper's
+    1 N m pulse twists it by 2.5 mrad, about twice the output backlash: the regime of
+    the paper's Fig. 4, where the released load swings through the gap.
 Damping
     Mesh damping ratio 0.05 (c_t = 2 zeta sqrt(k_mean m_e), MODEL.md §2), bearing
     damping ratio 0.05 on each gear mass, shaft damping ratio 0.02 on each shaft's
-    two-inertia mode.
+    two-inertia mode, and 0.05 for the output coupling on the load's mode.
 Friction
     Only at the load's revolute joint (the paper adds friction to the rotating
     pairs; on the light gear shafts it would be negligible and numerically stiff):
-    viscous 0.5 N m s/rad, Coulomb 0.02 N m smoothed over 1e-3 rad/s.
+    Coulomb 0.005 N m (a sealed payload bearing) smoothed over 1e-3 rad/s, no viscous
+    part.
 """
 
 from __future__ import annotations
@@ -53,13 +57,14 @@ BEARING_STIFFNESS = 2e7  # N/m
 MESH_DAMPING_RATIO = 0.05
 BEARING_DAMPING_RATIO = 0.05
 SHAFT_DAMPING_RATIO = 0.02
+COUPLING_STIFFNESS = 400.0  # N m/rad, output coupling to the load (k3)
+COUPLING_DAMPING_RATIO = 0.05
 MOTOR_INERTIA = 2e-6  # kg m^2
 LOAD_INERTIA = 5.0  # kg m^2
-LOAD_VISCOUS_FRICTION = 0.5  # N m s/rad
-LOAD_COULOMB_FRICTION = 0.02  # N m
+LOAD_COULOMB_FRICTION = 0.005  # N m
 FRICTION_SMOOTHING_SPEED = 1e-3  # rad/s
 FACE_WIDTHS = (5e-3, 8e-3)  # m, stage 1 and stage 2
-SHAFTS = ((4e-3, 20e-3), (6e-3, 15e-3), (10e-3, 50e-3))  # (diameter, length) m: k1, k2, k3
+SHAFTS = ((4e-3, 20e-3), (6e-3, 15e-3))  # (diameter, length) m of the shafts of k1, k2
 
 
 def reference_chain() -> Chain:
@@ -95,5 +100,7 @@ def gear_disks(chain: Chain) -> tuple[list[float], list[float]]:
 
 
 def shaft_stiffnesses() -> list[float]:
-    """Torsional stiffness ``G pi d^4 / (32 L)`` [N m/rad] of the three shafts."""
-    return [SHEAR_MODULUS * math.pi * d**4 / (32.0 * length) for d, length in SHAFTS]
+    """Torsional stiffness [N m/rad] ``k1, k2`` of the steel shafts (``G pi d^4 / 32 L``)
+    and ``k3`` of the output coupling."""
+    shafts = [SHEAR_MODULUS * math.pi * d**4 / (32.0 * length) for d, length in SHAFTS]
+    return [*shafts, COUPLING_STIFFNESS]

@@ -282,18 +282,18 @@ def reference_drive() -> DriveTrain:
     shafts = np.array(ref.shaft_stiffnesses())
     ends = ((0, 1), (2, 3), (4, 5))
     j_eff = np.array([inertia[a] * inertia[b] / (inertia[a] + inertia[b]) for a, b in ends])
+    zeta = np.array([ref.SHAFT_DAMPING_RATIO, ref.SHAFT_DAMPING_RATIO, ref.COUPLING_DAMPING_RATIO])
+    j_eff[2] = inertia[5]  # the coupling's damping is set on the load's mode
     bearing = np.full(4, ref.BEARING_STIFFNESS)
     width = np.array(ref.FACE_WIDTHS)
-    friction_v = np.zeros(6)
     friction_c = np.zeros(6)
-    friction_v[5] = ref.LOAD_VISCOUS_FRICTION
     friction_c[5] = ref.LOAD_COULOMB_FRICTION
     return DriveTrain(
         inertia=inertia,
         mass=np.array(masses),
         base_radius=base_radius,
         shaft_stiffness=shafts,
-        shaft_damping=2.0 * ref.SHAFT_DAMPING_RATIO * np.sqrt(shafts * j_eff),
+        shaft_damping=2.0 * zeta * np.sqrt(shafts * j_eff),
         bearing_stiffness=bearing,
         bearing_damping=2.0 * ref.BEARING_DAMPING_RATIO * np.sqrt(bearing * np.array(masses)),
         mesh_stiffness_single=ref.SINGLE_TOOTH_STIFFNESS * width,
@@ -301,6 +301,6 @@ def reference_drive() -> DriveTrain:
         contact_ratio=np.array([s.contact_ratio for s in chain.stages]),
         mesh_damping_ratio=np.full(2, ref.MESH_DAMPING_RATIO),
         pinion_teeth=np.array([float(s.teeth[0]) for s in chain.stages]),
-        viscous_friction=friction_v,
+        viscous_friction=np.zeros(6),
         coulomb_friction=friction_c,
     )

@@ -28,7 +28,9 @@ from tolstack.kernel.mesh import force, fourier_coefficients, stiffness
 
 @njit(cache=True)
 def _friction(p, i, w):
-    return p[L.CV0 + i] * w + p[L.TC0 + i] * math.tanh(w / p[L.WS])
+    tc = p[L.TC0 + i]
+    viscous = p[L.CV0 + i] * w
+    return viscous if tc == 0.0 else viscous + tc * math.tanh(w / p[L.WS])
 
 
 @njit(cache=True)
@@ -196,6 +198,7 @@ def integrate(
             if i % every == 0:
                 for j in range(channels.shape[0]):
                     out[r, j, i // every] = _channel(channels[j], x, aux)
+                _flush_tiny(x)
             if i == n_steps:
                 break
             for s in range(L.NSTATE):
@@ -266,6 +269,16 @@ def integrate(
 
 
 @njit(cache=True)
+def _flush_tiny(x):
+    """Set state components below ``L.TINY`` in magnitude to zero. They are physically
+    zero; left alone, a decaying component (a disengaged gear coming to rest) sinks into
+    subnormal numbers, on which x86 arithmetic is a hundred times slower."""
+    for s in range(L.NSTATE):
+        if abs(x[s]) < L.TINY:
+            x[s] = 0.0
+
+
+@njit(cache=True)
 def _coefficients(p, ks, kd, share, n_harmonics):
     return fourier_coefficients(p[ks], p[kd], p[share], n_harmonics)
 
@@ -280,9 +293,7 @@ def _accumulate(m, aux, i, prev1, prev2):
     m[L.FORCE_PEAK1] = max(m[L.FORCE_PEAK1], abs(aux[2]))
     m[L.FORCE_PEAK2] = max(m[L.FORCE_PEAK2], abs(aux[3]))
     if i > 0:
-        if aux[4] != prev1:
-            m[L.LOSSES1] += prev1 != 0.0
-            m[L.IMPACTS1] += aux[4] != 0.0
-        if aux[5] != prev2:
-            m[L.LOSSES2] += prev2 != 0.0
-            m[L.IMPACTS2] += aux[5] != 0.0
+        m[L.LOSSES1] += prev1 != 0.0 and aux[4] == 0.0
+        m[L.IMPACTS1] += prev1 == 0.0 and aux[4] != 0.0
+        m[L.LOSSES2] += prev2 != 0.0 and aux[5] == 0.0
+        m[L.IMPACTS2] += prev2 == 0.0 and aux[5] != 0.0

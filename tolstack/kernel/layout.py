@@ -53,4 +53,5 @@ NMETRIC = 10
 
 # status per realization
 OK, NON_FINITE, DIVERGED = 0, 1, 2
+TINY = 1e-200  # state components below this are flushed to zero at output steps
 DIVERGED_DEFLECTION = 1e-3  # m: a mesh deflection beyond this is not elastic any more
