@@ -14,12 +14,14 @@ $(STAMP): pyproject.toml
 
 study: $(STAMP)
 	$(BIN)/python studies/return_difference.py --out reports/return_difference
+	$(BIN)/python studies/paper_experiments.py --out reports/paper
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/return_difference.py
+	$(BIN)/python benchmarks/dynamics.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check tolstack tests studies benchmarks

@@ -53,3 +53,70 @@ def return_difference_histogram(
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return fig
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def pinion_speed(time, speed, points, motor_speed: float, path=None) -> plt.Figure:
+    """Paper Fig. 2: first-stage pinion speed [rad/s] with its fluctuation points marked.
+
+    ``points`` is the table of :func:`tolstack.response.fluctuation_points`.
+    """
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(time, speed, lw=0.6, color="C0", label="gear 1 (pinion)")
+    ax.axhline(motor_speed, color="k", lw=0.8, ls=":", label=f"motor {motor_speed:g} rad/s")
+    near = np.searchsorted(time, points["time"].to_numpy())
+    ax.plot(
+        points["time"],
+        np.asarray(speed)[near],
+        "o",
+        mfc="none",
+        color="C3",
+        label="fluctuation points",
+    )
+    for k, t in enumerate(points["time"], start=1):
+        ax.annotate(
+            str(k),
+            (t, np.asarray(speed)[np.searchsorted(time, t)]),
+            textcoords="offset points",
+            xytext=(3, 6),
+            fontsize=8,
+            color="C3",
+        )
+    spread = 5 * np.abs(points["deviation"]).max() if len(points) else 0.01 * motor_speed
+    ax.set_ylim(motor_speed - spread, motor_speed + spread)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("pinion speed [rad/s]")
+    ax.legend(fontsize=8, loc="lower right")
+    return _save(fig, path)
+
+
+def load_speed(time, speeds: dict, mean_speed: float, path=None) -> plt.Figure:
+    """Paper Fig. 3: load speed [rad/s], one line per labelled trace in ``speeds``."""
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for k, (label, w) in enumerate(speeds.items()):
+        ax.plot(time, w, lw=0.7, color=f"C{k}", label=label)
+    ax.axhline(mean_speed, color="k", lw=0.8, ls=":", label=f"kinematic {mean_speed:.7f} rad/s")
+    ax.set_ylim(0.0, 2.5 * mean_speed)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("load speed [rad/s]")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def load_response(time, angles: dict, release: float, path=None) -> plt.Figure:
+    """Paper Fig. 4: load angle [mrad] after a torque pulse, with and without backlash."""
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for k, (label, a) in enumerate(angles.items()):
+        ax.plot(time, 1e3 * np.asarray(a), lw=0.8, color=f"C{k}", label=label)
+    ax.axvline(release, color="k", lw=0.8, ls=":", label="torque released")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("load angle [mrad]")
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -1,0 +1,56 @@
+"""Response measures against synthetic traces with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tolstack import response
+
+T = np.arange(0.0, 20.0, 1e-3)
+
+
+def test_speed_fluctuation_of_a_sine():
+    w = 1e-3 * (1 + 0.0294 * np.sin(2 * np.pi * 0.5 * T))
+    s = response.speed_fluctuation(T, w, start=0.0)
+    assert s["mean"] == pytest.approx(1e-3, rel=1e-4)
+    assert s["above_mean_percent"] == pytest.approx(2.94, rel=1e-3)
+
+
+def test_fluctuation_points_and_their_mesh_phase():
+    # bursts when a 10-tooth pinion at 0.2 rad/s passes phase 0 (every pi s) and 0.6
+    # (0.6 pi s later), the first kind twice as strong
+    omega, z = 0.2, 10
+    period = 2 * math.pi / (z * omega)
+    w = np.full_like(T, omega)
+    starts = [(k * period, 2e-3) for k in range(7)] + [((k + 0.6) * period, 1e-3) for k in range(6)]
+    for t0, a in starts:
+        m = (T >= t0) & (T < t0 + 0.03)
+        w[m] += a * np.exp(-(T[m] - t0) / 5e-3) * np.sin(2 * np.pi * 100 * (T[m] - t0))
+    points = response.fluctuation_points(T, w, omega, start=0.5, relative_height=0.1, window=0.02)
+    expected = sorted(t for t, _ in starts if t >= 0.5)
+    np.testing.assert_allclose(points["time"], expected, atol=0.02)
+    phased = response.with_mesh_phase(points, T, omega * T, z)
+    assert set(np.round(phased["mesh_phase"], 1)) == {0.0, 0.6}
+    assert phased["same_phase_interval"].dropna().to_numpy() == pytest.approx(period, abs=0.02)
+    strong = response.fluctuation_points(T, w, omega, start=0.5, relative_height=0.7, window=0.02)
+    assert len(strong) == 6  # only the first kind after 0.5 s
+
+
+def test_release_response_of_a_damped_oscillator():
+    zeta, wn, release = 0.05, 2 * np.pi, 2.0
+    wd = wn * math.sqrt(1 - zeta**2)
+    t = T - release
+    a = np.where(t < 0, -1.0, -np.exp(-zeta * wn * t) * np.cos(wd * t))
+    r = response.release_response(T, a, release)
+    assert r["release_amplitude"] == pytest.approx(1.0, rel=1e-3)
+    # first peak on the far side: d/dt e^{-at} cos(wd t) = 0 at tan(wd t) = -a / wd
+    a_ = zeta * wn
+    t_peak = (math.pi - math.atan(a_ / wd)) / wd
+    assert r["overshoot_percent"] == pytest.approx(100 * math.exp(-a_ * t_peak) * wd / wn, rel=1e-3)
+    # the envelope falls to 5 % after ln(20) / (zeta wn); the last excursion above
+    # 5 % ends within a quarter period of that
+    assert r["decay_time"] == pytest.approx(math.log(20) / (zeta * wn), abs=0.3)
+    assert r["oscillations"] == pytest.approx(
+        math.log(20) / (zeta * wn) / (2 * np.pi / wd), abs=0.75
+    )
