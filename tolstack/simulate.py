@@ -9,6 +9,7 @@ derives the step from the stability limit, calls
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
@@ -16,7 +17,7 @@ import xarray as xr
 from tolstack import validation as check
 from tolstack.experiment import Experiment
 from tolstack.kernel import layout as L
-from tolstack.kernel.ensemble import integrate
+from tolstack.kernel.ensemble import LANES, integrate
 from tolstack.train import BACKLASH_MODELS, MESH_MODELS, DriveTrain
 
 _BODY = ("motor", "gear 1", "gear 2", "gear 3", "gear 4", "load")
@@ -108,33 +109,88 @@ def simulate(
     motor = "free" if experiment.motor == "torque" else "fixed"
     step = _step(train, experiment, motor, dt)
     every = round(experiment.output_dt / step)
-    n_out = experiment.output_points
     params = train.parameters(n)
     params[:, L.B1 : L.B2 + 1] = gaps
-    x0 = _initial_state(params, position, experiment)
-    out = np.empty((n, len(names), n_out + 1))
-    metrics = np.empty((n, L.NMETRIC))
-    status = np.empty(n, dtype=np.int8)
-    integrate(
-        x0,
-        params,
-        MESH_MODELS[train.mesh_stiffness_model],
-        train.fourier_harmonics,
-        BACKLASH_MODELS[train.backlash_model],
-        _MOTOR[experiment.motor],
-        experiment.motor_torque_constant,
-        _steps(experiment.motor_torque_steps),
-        experiment.load_torque_constant,
-        _steps(experiment.load_torque_steps),
-        step,
-        n_out * every,
-        every,
-        np.array([CHANNELS[c][0] for c in names], np.int64),
-        out,
-        metrics,
-        status,
+    run = KernelRun(
+        x0=_initial_state(params, position, experiment),
+        params=params,
+        switches=(
+            MESH_MODELS[train.mesh_stiffness_model],
+            train.fourier_harmonics,
+            BACKLASH_MODELS[train.backlash_model],
+            _MOTOR[experiment.motor],
+        ),
+        excitation=(
+            experiment.motor_torque_constant,
+            _steps(experiment.motor_torque_steps),
+            experiment.load_torque_constant,
+            _steps(experiment.load_torque_steps),
+        ),
+        dt=step,
+        n_steps=experiment.output_points * every,
+        every=every,
+        channels=names,
     )
-    return _dataset(names, out, metrics, status, gaps, step, every, experiment, train)
+    run.integrate()
+    return run.dataset(gaps, experiment, train)
+
+
+@dataclass
+class KernelRun:
+    """The flat inputs of one kernel call and, after :meth:`integrate`, its outputs."""
+
+    x0: np.ndarray
+    params: np.ndarray
+    switches: tuple
+    excitation: tuple
+    dt: float
+    n_steps: int
+    every: int
+    channels: list
+    out: np.ndarray = field(init=False)
+    metrics: np.ndarray = field(init=False)
+    status: np.ndarray = field(init=False)
+
+    def integrate(self, lanes: int = LANES) -> None:
+        """Run :func:`tolstack.kernel.ensemble.integrate`, ``lanes`` realizations side
+        by side (1 is the plain one-realization-per-iteration loop)."""
+        n = self.x0.shape[0]
+        self.out = np.empty((n, len(self.channels), self.n_steps // self.every + 1))
+        self.metrics = np.empty((n, L.NMETRIC))
+        self.status = np.empty(n, dtype=np.int8)
+        mesh, harmonics, backlash, motor = self.switches
+        codes = np.array([CHANNELS[c][0] for c in self.channels], np.int64)
+        integrate(
+            self.x0,
+            self.params,
+            mesh,
+            harmonics,
+            backlash,
+            motor,
+            *self.excitation,
+            self.dt,
+            self.n_steps,
+            self.every,
+            codes,
+            self.out,
+            self.metrics,
+            self.status,
+            lanes,
+        )
+
+    def dataset(self, gaps, experiment, train) -> xr.Dataset:
+        """The labelled result (see :func:`simulate`)."""
+        return _dataset(
+            self.channels,
+            self.out,
+            self.metrics,
+            self.status,
+            gaps,
+            self.dt,
+            self.every,
+            experiment,
+            train,
+        )
 
 
 def _gap_position(value, n):

@@ -11,9 +11,15 @@ and mesh forces ``F_1, F_2`` from :func:`tolstack.kernel.mesh.force`::
     J5 th5'' = k3 (th4 - th5) + c3 (..) - T_L(t) - Tf5
     J0 th0'' = T_m(t) - k1 (th0 - th1) - c1 (..) - Tf0      (motor torque mode; else th0'' = 0)
 
-with shaft friction ``Tf_i = cv_i w_i + Tc_i tanh(w_i / w_s)``. Each realization runs
-its whole time loop in one ``prange`` iteration, so its result depends on nothing but
-its own inputs (bit-identical for any thread count or order of realizations).
+with shaft friction ``Tf_i = cv_i w_i + Tc_i tanh(w_i / w_s)``.
+
+Layout: realizations are processed in chunks of ``lanes`` side by side (structure of
+arrays: every state and parameter is a row of ``lanes`` values), one chunk per
+``prange`` iteration for the whole time loop, so the innermost loops run over lanes and
+vectorise. Every lane sees exactly the same floating-point operations whatever the
+chunk width, its position in the chunk or the thread that runs it: results are
+bit-identical for any ``lanes``, thread count or order of realizations (``lanes=1`` is
+the plain one-realization-per-iteration loop).
 """
 
 import math
@@ -23,87 +29,341 @@ from numba import njit, prange
 
 from tolstack.kernel import layout as L
 from tolstack.kernel.excitation import step_sum
-from tolstack.kernel.mesh import force, fourier_coefficients, stiffness
+from tolstack.kernel.mesh import TWO_PI, force, fourier_coefficients
+
+LANES = 16  # realizations side by side
 
 
-@njit(cache=True)
-def _friction(p, i, w):
-    tc = p[L.TC0 + i]
-    viscous = p[L.CV0 + i] * w
-    return viscous if tc == 0.0 else viscous + tc * math.tanh(w / p[L.WS])
+@njit(cache=True, error_model="numpy")
+def _prepare(params, lo, lanes, n_harmonics):
+    """Chunk parameters ``P`` (NPARAM, lanes), reciprocal inertias/masses ``R``
+    (10, lanes), Fourier coefficients (n_harmonics, lanes) x 4, and which shafts have
+    Coulomb friction. Lanes past the end repeat the last realization."""
+    n = params.shape[0]
+    P = np.empty((L.NPARAM, lanes))
+    for ln in range(lanes):
+        r = min(lo + ln, n - 1)
+        for i in range(L.NPARAM):
+            P[i, ln] = params[r, i]
+    R = np.empty((L.NDOF, lanes))
+    for ln in range(lanes):
+        for i in range(6):
+            R[i, ln] = 1.0 / P[L.J0 + i, ln]
+        for i in range(4):
+            R[6 + i, ln] = 1.0 / P[L.M1 + i, ln]
+    A1 = np.empty((n_harmonics, lanes))
+    B1 = np.empty((n_harmonics, lanes))
+    A2 = np.empty((n_harmonics, lanes))
+    B2 = np.empty((n_harmonics, lanes))
+    for ln in range(lanes):
+        a, b = fourier_coefficients(P[L.KS1, ln], P[L.KD1, ln], P[L.SHARE1, ln], n_harmonics)
+        A1[:, ln], B1[:, ln] = a, b
+        a, b = fourier_coefficients(P[L.KS2, ln], P[L.KD2, ln], P[L.SHARE2, ln], n_harmonics)
+        A2[:, ln], B2[:, ln] = a, b
+    coulomb = np.zeros(6, dtype=np.bool_)
+    for i in range(6):
+        for ln in range(lanes):
+            coulomb[i] |= P[L.TC0 + i, ln] != 0.0
+    return P, R, A1, B1, A2, B2, coulomb
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _stiffness(phase, ks, kd, share, model, A, B, ln):
+    """Mesh stiffness [N/m] of lane ``ln`` at mesh phase ``z theta`` [rad] (MODEL.md §2):
+    rectangular single/double contact wave, its Fourier series, or the constant mean."""
+    mean = ks + share * (kd - ks)
+    if model == L.MESH_CONSTANT:
+        return mean
+    if model == L.MESH_FOURIER:
+        k = mean
+        for m in range(A.shape[0]):
+            k += A[m, ln] * math.cos((m + 1) * phase) + B[m, ln] * math.sin((m + 1) * phase)
+        return k
+    u = phase / TWO_PI
+    u -= math.floor(u)
+    return kd if u < share else ks
+
+
+@njit(cache=True, error_model="numpy")
 def rhs(
-    x,
-    t,
-    p,
-    a1,
-    b1,
-    a2,
-    b2,
+    X,
+    P,
+    R,
+    A1,
+    B1,
+    A2,
+    B2,
+    coulomb,
+    load_torque,
+    motor_torque,
     mesh_model,
+    backlash_model,
+    motor_mode,
+    D,
+    AUX,
+):
+    """Write ``dX/dt`` of the chunk state ``X`` (20, lanes) into ``D``; write
+    ``delta1, delta2, F1, F2, contact1, contact2`` into ``AUX`` (6, lanes).
+
+    ``load_torque``, ``motor_torque`` [N m] are this stage's excitation values.
+    """
+    for ln in range(X.shape[1]):
+        th0, th1, th2, th3, th4, th5 = X[0, ln], X[1, ln], X[2, ln], X[3, ln], X[4, ln], X[5, ln]
+        y1, y2, y3, y4 = X[6, ln], X[7, ln], X[8, ln], X[9, ln]
+        w0, w1, w2, w3, w4, w5 = X[10, ln], X[11, ln], X[12, ln], X[13, ln], X[14, ln], X[15, ln]
+        u1, u2, u3, u4 = X[16, ln], X[17, ln], X[18, ln], X[19, ln]
+        rb1, rb2, rb3, rb4 = P[L.RB1, ln], P[L.RB2, ln], P[L.RB3, ln], P[L.RB4, ln]
+
+        d1 = rb1 * th1 - rb2 * th2 - y1 + y2
+        d2 = rb3 * th3 - rb4 * th4 - y3 + y4
+        dd1 = rb1 * w1 - rb2 * w2 - u1 + u2
+        dd2 = rb3 * w3 - rb4 * w4 - u3 + u4
+        k_1 = _stiffness(
+            P[L.ZP1, ln] * th1, P[L.KS1, ln], P[L.KD1, ln], P[L.SHARE1, ln], mesh_model, A1, B1, ln
+        )
+        k_2 = _stiffness(
+            P[L.ZP2, ln] * th3, P[L.KS2, ln], P[L.KD2, ln], P[L.SHARE2, ln], mesh_model, A2, B2, ln
+        )
+        f1, s1 = force(
+            d1, dd1, k_1, P[L.CT1, ln], P[L.B1, ln], th1, 2.0 * P[L.B1, ln] / rb1, backlash_model
+        )
+        f2, s2 = force(
+            d2, dd2, k_2, P[L.CT2, ln], P[L.B2, ln], th3, 2.0 * P[L.B2, ln] / rb3, backlash_model
+        )
+
+        t01 = P[L.K1, ln] * (th0 - th1) + P[L.C1, ln] * (w0 - w1)
+        t23 = P[L.K2, ln] * (th2 - th3) + P[L.C2, ln] * (w2 - w3)
+        t45 = P[L.K3, ln] * (th4 - th5) + P[L.C3, ln] * (w4 - w5)
+        tf0 = P[L.CV0, ln] * w0
+        tf1 = P[L.CV0 + 1, ln] * w1
+        tf2 = P[L.CV0 + 2, ln] * w2
+        tf3 = P[L.CV0 + 3, ln] * w3
+        tf4 = P[L.CV0 + 4, ln] * w4
+        tf5 = P[L.CV0 + 5, ln] * w5
+
+        for i in range(L.NDOF):
+            D[i, ln] = X[L.NDOF + i, ln]
+        if motor_mode == L.MOTOR_TORQUE:
+            D[10, ln] = (motor_torque - t01 - tf0) * R[0, ln]
+        else:
+            D[10, ln] = 0.0
+        D[11, ln] = (t01 - rb1 * f1 - tf1) * R[1, ln]
+        D[12, ln] = (-t23 + rb2 * f1 - tf2) * R[2, ln]
+        D[13, ln] = (t23 - rb3 * f2 - tf3) * R[3, ln]
+        D[14, ln] = (-t45 + rb4 * f2 - tf4) * R[4, ln]
+        D[15, ln] = (t45 - load_torque - tf5) * R[5, ln]
+        D[16, ln] = (-P[L.KY1, ln] * y1 - P[L.CY1, ln] * u1 + f1) * R[6, ln]
+        D[17, ln] = (-P[L.KY2, ln] * y2 - P[L.CY2, ln] * u2 - f1) * R[7, ln]
+        D[18, ln] = (-P[L.KY3, ln] * y3 - P[L.CY3, ln] * u3 + f2) * R[8, ln]
+        D[19, ln] = (-P[L.KY4, ln] * y4 - P[L.CY4, ln] * u4 - f2) * R[9, ln]
+        AUX[0, ln], AUX[1, ln], AUX[2, ln] = d1, d2, f1
+        AUX[3, ln], AUX[4, ln], AUX[5, ln] = f2, s1, s2
+    for i in range(6):
+        if coulomb[i]:
+            for ln in range(X.shape[1]):
+                D[10 + i, ln] -= (
+                    P[L.TC0 + i, ln] * math.tanh(X[10 + i, ln] / P[L.WS, ln]) * R[i, ln]
+                )
+
+
+@njit(cache=True, error_model="numpy")
+def _axpy(Y, X, a, K):
+    """``Y = X + a K`` over a chunk (20, lanes)."""
+    for s in range(Y.shape[0]):
+        for ln in range(Y.shape[1]):
+            Y[s, ln] = X[s, ln] + a * K[s, ln]
+
+
+@njit(cache=True, error_model="numpy")
+def _chunk(
+    x0,
+    params,
+    lo,
+    lanes,
+    mesh_model,
+    n_harmonics,
     backlash_model,
     motor_mode,
     motor_const,
     motor_steps,
     load_const,
     load_steps,
-    dx,
-    aux,
+    dt,
+    n_steps,
+    every,
+    channels,
+    out,
+    metrics,
+    status,
 ):
-    """Write ``dx/dt`` of state ``x`` (20,) at time ``t`` [s] into ``dx``; write
-    ``delta1, delta2, F1, F2, contact1, contact2`` into ``aux`` (6,)."""
-    v = x[L.NDOF :]
-    th0, th1, th2, th3, th4, th5 = x[0], x[1], x[2], x[3], x[4], x[5]
-    y1, y2, y3, y4 = x[6], x[7], x[8], x[9]
-    w0, w1, w2, w3, w4, w5 = v[0], v[1], v[2], v[3], v[4], v[5]
-    u1, u2, u3, u4 = v[6], v[7], v[8], v[9]
-    rb1, rb2, rb3, rb4 = p[L.RB1], p[L.RB2], p[L.RB3], p[L.RB4]
+    n = x0.shape[0]
+    width = min(lanes, n - lo)
+    P, R, A1, B1, A2, B2, coulomb = _prepare(params, lo, lanes, n_harmonics)
+    X = np.empty((L.NSTATE, lanes))
+    for ln in range(lanes):
+        X[:, ln] = x0[min(lo + ln, n - 1)]
+    XS = np.empty_like(X)
+    K1 = np.empty_like(X)
+    K2 = np.empty_like(X)
+    K3 = np.empty_like(X)
+    K4 = np.empty_like(X)
+    AUX = np.empty((6, lanes))
+    SCRATCH = np.empty((6, lanes))
+    M = np.zeros((L.NMETRIC, lanes))
+    PREV = np.zeros((2, lanes))
+    failed = np.zeros(lanes, dtype=np.int8)
+    half = 0.5 * dt
+    for i in range(n_steps + 1):
+        t = i * dt
+        tl0 = step_sum(t, load_const, load_steps)
+        tm0 = step_sum(t, motor_const, motor_steps)
+        rhs(
+            X,
+            P,
+            R,
+            A1,
+            B1,
+            A2,
+            B2,
+            coulomb,
+            tl0,
+            tm0,
+            mesh_model,
+            backlash_model,
+            motor_mode,
+            K1,
+            AUX,
+        )
+        _accumulate(M, AUX, PREV, i)
+        if i % every == 0:
+            _output(X, AUX, failed, channels, out, lo, width, i // every)
+        if i == n_steps:
+            break
+        tl1 = step_sum(t + half, load_const, load_steps)
+        tm1 = step_sum(t + half, motor_const, motor_steps)
+        tl2 = step_sum(t + dt, load_const, load_steps)
+        tm2 = step_sum(t + dt, motor_const, motor_steps)
+        _axpy(XS, X, half, K1)
+        rhs(
+            XS,
+            P,
+            R,
+            A1,
+            B1,
+            A2,
+            B2,
+            coulomb,
+            tl1,
+            tm1,
+            mesh_model,
+            backlash_model,
+            motor_mode,
+            K2,
+            SCRATCH,
+        )
+        _axpy(XS, X, half, K2)
+        rhs(
+            XS,
+            P,
+            R,
+            A1,
+            B1,
+            A2,
+            B2,
+            coulomb,
+            tl1,
+            tm1,
+            mesh_model,
+            backlash_model,
+            motor_mode,
+            K3,
+            SCRATCH,
+        )
+        _axpy(XS, X, dt, K3)
+        rhs(
+            XS,
+            P,
+            R,
+            A1,
+            B1,
+            A2,
+            B2,
+            coulomb,
+            tl2,
+            tm2,
+            mesh_model,
+            backlash_model,
+            motor_mode,
+            K4,
+            SCRATCH,
+        )
+        sixth = dt / 6.0
+        for s in range(L.NSTATE):
+            for ln in range(lanes):
+                X[s, ln] += sixth * (K1[s, ln] + 2.0 * K2[s, ln] + 2.0 * K3[s, ln] + K4[s, ln])
+    for ln in range(width):
+        status[lo + ln] = failed[ln]
+        for k in range(L.NMETRIC):
+            metrics[lo + ln, k] = np.nan if failed[ln] else M[k, ln]
+        if not failed[ln]:
+            metrics[lo + ln, L.DTE_RMS1] = math.sqrt(M[L.DTE_RMS1, ln] / (n_steps + 1))
+            metrics[lo + ln, L.DTE_RMS2] = math.sqrt(M[L.DTE_RMS2, ln] / (n_steps + 1))
 
-    d1 = rb1 * th1 - rb2 * th2 - y1 + y2
-    d2 = rb3 * th3 - rb4 * th4 - y3 + y4
-    dd1 = rb1 * w1 - rb2 * w2 - u1 + u2
-    dd2 = rb3 * w3 - rb4 * w4 - u3 + u4
-    k_1 = stiffness(p[L.ZP1] * th1, p[L.KS1], p[L.KD1], p[L.SHARE1], mesh_model, a1, b1)
-    k_2 = stiffness(p[L.ZP2] * th3, p[L.KS2], p[L.KD2], p[L.SHARE2], mesh_model, a2, b2)
-    f1, s1 = force(d1, dd1, k_1, p[L.CT1], p[L.B1], th1, 2.0 * p[L.B1] / rb1, backlash_model)
-    f2, s2 = force(d2, dd2, k_2, p[L.CT2], p[L.B2], th3, 2.0 * p[L.B2] / rb3, backlash_model)
 
-    t01 = p[L.K1] * (th0 - th1) + p[L.C1] * (w0 - w1)
-    t23 = p[L.K2] * (th2 - th3) + p[L.C2] * (w2 - w3)
-    t45 = p[L.K3] * (th4 - th5) + p[L.C3] * (w4 - w5)
-
-    for i in range(L.NDOF):
-        dx[i] = v[i]
-    if motor_mode == L.MOTOR_TORQUE:
-        tm = step_sum(t, motor_const, motor_steps)
-        dx[10] = (tm - t01 - _friction(p, 0, w0)) / p[L.J0]
-    else:
-        dx[10] = 0.0
-    dx[11] = (t01 - rb1 * f1 - _friction(p, 1, w1)) / p[L.J1]
-    dx[12] = (-t23 + rb2 * f1 - _friction(p, 2, w2)) / p[L.J2]
-    dx[13] = (t23 - rb3 * f2 - _friction(p, 3, w3)) / p[L.J3]
-    dx[14] = (-t45 + rb4 * f2 - _friction(p, 4, w4)) / p[L.J4]
-    tl = step_sum(t, load_const, load_steps)
-    dx[15] = (t45 - tl - _friction(p, 5, w5)) / p[L.J5]
-    dx[16] = (-p[L.KY1] * y1 - p[L.CY1] * u1 + f1) / p[L.M1]
-    dx[17] = (-p[L.KY2] * y2 - p[L.CY2] * u2 - f1) / p[L.M2]
-    dx[18] = (-p[L.KY3] * y3 - p[L.CY3] * u3 + f2) / p[L.M3]
-    dx[19] = (-p[L.KY4] * y4 - p[L.CY4] * u4 - f2) / p[L.M4]
-    aux[0], aux[1], aux[2], aux[3], aux[4], aux[5] = d1, d2, f1, f2, s1, s2
+@njit(cache=True, error_model="numpy")
+def _output(X, AUX, failed, channels, out, lo, width, k):
+    """At an output step: check each lane, write its channels (NaN once failed) and
+    flush its tiny state components."""
+    for ln in range(width):
+        if failed[ln] == L.OK:
+            total = 0.0
+            for s in range(L.NSTATE):
+                total += X[s, ln]
+            if not math.isfinite(total):
+                failed[ln] = L.NON_FINITE
+            elif abs(AUX[0, ln]) > L.DIVERGED_DEFLECTION or abs(AUX[1, ln]) > L.DIVERGED_DEFLECTION:
+                failed[ln] = L.DIVERGED
+        for j in range(channels.shape[0]):
+            out[lo + ln, j, k] = np.nan if failed[ln] else _channel(channels[j], X, AUX, ln)
+    for s in range(L.NSTATE):
+        for ln in range(X.shape[1]):
+            if abs(X[s, ln]) < L.TINY:
+                X[s, ln] = 0.0
 
 
-@njit(cache=True)
-def _channel(c, x, aux):
+@njit(cache=True, error_model="numpy")
+def _channel(c, X, AUX, ln):
     if c < L.CH_Y:
-        return x[c] if c < L.CH_SPEED else x[L.NDOF + c - L.CH_SPEED]
+        return X[c, ln] if c < L.CH_SPEED else X[L.NDOF + c - L.CH_SPEED, ln]
     if c < L.CH_DELTA1:
-        return x[L.Y1 + c - L.CH_Y] if c < L.CH_YDOT else x[L.NDOF + L.Y1 + c - L.CH_YDOT]
-    return aux[c - L.CH_DELTA1]
+        return X[L.Y1 + c - L.CH_Y, ln] if c < L.CH_YDOT else X[L.NDOF + L.Y1 + c - L.CH_YDOT, ln]
+    return AUX[c - L.CH_DELTA1, ln]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True, error_model="numpy")
+def _accumulate(M, AUX, PREV, i):
+    """Update the running metrics with the mesh state ``AUX`` at step ``i``.
+
+    State components below ``L.TINY`` are flushed to zero at output steps: they are
+    physically zero, and a decaying one (a disengaged gear coming to rest) would sink
+    into subnormal numbers, on which x86 arithmetic is a hundred times slower."""
+    for ln in range(M.shape[1]):
+        M[L.DTE_PEAK1, ln] = max(M[L.DTE_PEAK1, ln], abs(AUX[0, ln]))
+        M[L.DTE_PEAK2, ln] = max(M[L.DTE_PEAK2, ln], abs(AUX[1, ln]))
+        M[L.DTE_RMS1, ln] += AUX[0, ln] * AUX[0, ln]
+        M[L.DTE_RMS2, ln] += AUX[1, ln] * AUX[1, ln]
+        M[L.FORCE_PEAK1, ln] = max(M[L.FORCE_PEAK1, ln], abs(AUX[2, ln]))
+        M[L.FORCE_PEAK2, ln] = max(M[L.FORCE_PEAK2, ln], abs(AUX[3, ln]))
+        if i > 0:
+            M[L.LOSSES1, ln] += 1.0 if PREV[0, ln] != 0.0 and AUX[4, ln] == 0.0 else 0.0
+            M[L.IMPACTS1, ln] += 1.0 if PREV[0, ln] == 0.0 and AUX[4, ln] != 0.0 else 0.0
+            M[L.LOSSES2, ln] += 1.0 if PREV[1, ln] != 0.0 and AUX[5, ln] == 0.0 else 0.0
+            M[L.IMPACTS2, ln] += 1.0 if PREV[1, ln] == 0.0 and AUX[5, ln] != 0.0 else 0.0
+        PREV[0, ln] = AUX[4, ln]
+        PREV[1, ln] = AUX[5, ln]
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
 def integrate(
     x0,
     params,
@@ -122,6 +382,7 @@ def integrate(
     out,
     metrics,
     status,
+    lanes=LANES,
 ):
     """Integrate every realization from ``x0`` over ``n_steps`` RK4 steps of ``dt``.
 
@@ -142,158 +403,35 @@ def integrate(
     channels : ndarray of int, shape (C,)
         Channel codes of :mod:`.layout` to keep.
     out : ndarray, shape (n, C, n_steps // every + 1)
-        Decimated traces, written in place (NaN after a failure).
+        Decimated traces, written in place (NaN from the output point where a failure
+        is found).
     metrics : ndarray, shape (n, NMETRIC)
         Running metrics over every step, written in place (NaN after a failure).
     status : ndarray of int8, shape (n,)
-        ``OK``, ``NON_FINITE`` or ``DIVERGED``.
+        ``OK``, ``NON_FINITE`` or ``DIVERGED``, checked at output steps.
+    lanes : int
+        Realizations side by side in one chunk.
     """
     n = x0.shape[0]
-    for r in prange(n):
-        p = params[r]
-        a1, b1 = _coefficients(p, L.KS1, L.KD1, L.SHARE1, n_harmonics)
-        a2, b2 = _coefficients(p, L.KS2, L.KD2, L.SHARE2, n_harmonics)
-        x = x0[r].copy()
-        xs = np.empty(L.NSTATE)
-        k1 = np.empty(L.NSTATE)
-        k2 = np.empty(L.NSTATE)
-        k3 = np.empty(L.NSTATE)
-        k4 = np.empty(L.NSTATE)
-        aux = np.empty(6)
-        scratch = np.empty(6)
-        m = metrics[r]
-        m[:] = 0.0
-        prev1, prev2 = 0.0, 0.0
-        status[r] = L.OK
-        for i in range(n_steps + 1):
-            t = i * dt
-            rhs(
-                x,
-                t,
-                p,
-                a1,
-                b1,
-                a2,
-                b2,
-                mesh_model,
-                backlash_model,
-                motor_mode,
-                motor_const,
-                motor_steps,
-                load_const,
-                load_steps,
-                k1,
-                aux,
-            )
-            if not math.isfinite(np.sum(x)):
-                status[r] = L.NON_FINITE
-            elif abs(aux[0]) > L.DIVERGED_DEFLECTION or abs(aux[1]) > L.DIVERGED_DEFLECTION:
-                status[r] = L.DIVERGED
-            if status[r] != L.OK:
-                out[r, :, (i + every - 1) // every :] = np.nan
-                m[:] = np.nan
-                break
-            _accumulate(m, aux, i, prev1, prev2)
-            prev1, prev2 = aux[4], aux[5]
-            if i % every == 0:
-                for j in range(channels.shape[0]):
-                    out[r, j, i // every] = _channel(channels[j], x, aux)
-                _flush_tiny(x)
-            if i == n_steps:
-                break
-            for s in range(L.NSTATE):
-                xs[s] = x[s] + 0.5 * dt * k1[s]
-            rhs(
-                xs,
-                t + 0.5 * dt,
-                p,
-                a1,
-                b1,
-                a2,
-                b2,
-                mesh_model,
-                backlash_model,
-                motor_mode,
-                motor_const,
-                motor_steps,
-                load_const,
-                load_steps,
-                k2,
-                scratch,
-            )
-            for s in range(L.NSTATE):
-                xs[s] = x[s] + 0.5 * dt * k2[s]
-            rhs(
-                xs,
-                t + 0.5 * dt,
-                p,
-                a1,
-                b1,
-                a2,
-                b2,
-                mesh_model,
-                backlash_model,
-                motor_mode,
-                motor_const,
-                motor_steps,
-                load_const,
-                load_steps,
-                k3,
-                scratch,
-            )
-            for s in range(L.NSTATE):
-                xs[s] = x[s] + dt * k3[s]
-            rhs(
-                xs,
-                t + dt,
-                p,
-                a1,
-                b1,
-                a2,
-                b2,
-                mesh_model,
-                backlash_model,
-                motor_mode,
-                motor_const,
-                motor_steps,
-                load_const,
-                load_steps,
-                k4,
-                scratch,
-            )
-            for s in range(L.NSTATE):
-                x[s] += dt / 6.0 * (k1[s] + 2.0 * k2[s] + 2.0 * k3[s] + k4[s])
-        if status[r] == L.OK:
-            m[L.DTE_RMS1] = math.sqrt(m[L.DTE_RMS1] / (n_steps + 1))
-            m[L.DTE_RMS2] = math.sqrt(m[L.DTE_RMS2] / (n_steps + 1))
-
-
-@njit(cache=True)
-def _flush_tiny(x):
-    """Set state components below ``L.TINY`` in magnitude to zero. They are physically
-    zero; left alone, a decaying component (a disengaged gear coming to rest) sinks into
-    subnormal numbers, on which x86 arithmetic is a hundred times slower."""
-    for s in range(L.NSTATE):
-        if abs(x[s]) < L.TINY:
-            x[s] = 0.0
-
-
-@njit(cache=True)
-def _coefficients(p, ks, kd, share, n_harmonics):
-    return fourier_coefficients(p[ks], p[kd], p[share], n_harmonics)
-
-
-@njit(cache=True)
-def _accumulate(m, aux, i, prev1, prev2):
-    """Update the running metrics with the mesh state ``aux`` at step ``i``."""
-    m[L.DTE_PEAK1] = max(m[L.DTE_PEAK1], abs(aux[0]))
-    m[L.DTE_PEAK2] = max(m[L.DTE_PEAK2], abs(aux[1]))
-    m[L.DTE_RMS1] += aux[0] * aux[0]
-    m[L.DTE_RMS2] += aux[1] * aux[1]
-    m[L.FORCE_PEAK1] = max(m[L.FORCE_PEAK1], abs(aux[2]))
-    m[L.FORCE_PEAK2] = max(m[L.FORCE_PEAK2], abs(aux[3]))
-    if i > 0:
-        m[L.LOSSES1] += prev1 != 0.0 and aux[4] == 0.0
-        m[L.IMPACTS1] += prev1 == 0.0 and aux[4] != 0.0
-        m[L.LOSSES2] += prev2 != 0.0 and aux[5] == 0.0
-        m[L.IMPACTS2] += prev2 == 0.0 and aux[5] != 0.0
+    for c in prange((n + lanes - 1) // lanes):
+        _chunk(
+            x0,
+            params,
+            c * lanes,
+            lanes,
+            mesh_model,
+            n_harmonics,
+            backlash_model,
+            motor_mode,
+            motor_const,
+            motor_steps,
+            load_const,
+            load_steps,
+            dt,
+            n_steps,
+            every,
+            channels,
+            out,
+            metrics,
+            status,
+        )

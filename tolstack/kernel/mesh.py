@@ -10,7 +10,7 @@ from tolstack.kernel.layout import BACKLASH_DEAD_ZONE, BACKLASH_PAPER, MESH_CONS
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fourier_coefficients(k_single, k_double, share, n):
     """Cosine and sine coefficients ``a_m, b_m`` (m = 1..n) of the rectangular wave that
     is ``k_double`` on the first ``share`` of each mesh period and ``k_single`` after:
@@ -27,7 +27,7 @@ def fourier_coefficients(k_single, k_double, share, n):
     return a, b
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stiffness(phase, k_single, k_double, share, model, a, b):
     """Mesh stiffness [N/m] at mesh phase ``z_pinion * theta_pinion`` [rad].
 
@@ -46,25 +46,25 @@ def stiffness(phase, k_single, k_double, share, model, a, b):
     return k_double if u < share else k_single
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def force(delta, ddelta, k, c, gap, pinion_angle, idle_angle, model):
-    """Mesh force [N] along the line of action and the contact state.
+    """Mesh force [N] along the line of action and the contact state, branch-free in
+    the realization so that a loop over realizations vectorises.
 
     Dead zone (``model`` 0): no force while ``|delta| < gap``, else
-    ``k (delta -+ gap) + c ddelta``; contact +1 on the drive flank, -1 on the back
-    flank, 0 in the gap. At ``|delta| = gap`` the elastic part is zero either way;
-    counting that point as contact makes ``gap = 0`` the linear model exactly.
+    ``k (delta -+ gap) + c ddelta``, written ``k (max(delta - gap, 0) + min(delta + gap, 0))``;
+    contact +1 on the drive flank, -1 on the back flank, 0 in the gap. At
+    ``|delta| = gap`` the elastic part is zero either way; counting that point as
+    contact makes ``gap = 0`` the linear model exactly.
     Paper (1): ``k delta + c ddelta`` once the pinion has turned past ``idle_angle``,
     zero before. None (2): ``k delta + c ddelta``, always in contact.
     """
     if model == BACKLASH_DEAD_ZONE:
-        if delta >= gap:
-            return k * (delta - gap) + c * ddelta, 1.0
-        if delta <= -gap:
-            return k * (delta + gap) + c * ddelta, -1.0
-        return 0.0, 0.0
+        drive = 1.0 if delta >= gap else 0.0
+        back = 1.0 if delta <= -gap and delta < 0.0 else 0.0  # delta = gap = 0: drive
+        elastic = max(delta - gap, 0.0) + min(delta + gap, 0.0)
+        return k * elastic + c * ddelta * (drive + back), drive - back
     if model == BACKLASH_PAPER:
-        if pinion_angle > idle_angle:
-            return k * delta + c * ddelta, 1.0
-        return 0.0, 0.0
+        engaged = 1.0 if pinion_angle > idle_angle else 0.0
+        return engaged * (k * delta + c * ddelta), engaged
     return k * delta + c * ddelta, 1.0
