@@ -300,24 +300,42 @@ def _raw(train, exp, dt):
     return out, metrics, status
 
 
-def test_rectangular_mesh_stiffness_mean_and_first_harmonic():
-    train = ts.reference_drive()
-    exp = ts.SpeedStartup(omega=1.0, duration=2 * math.pi / 18, output_dt=2 * math.pi / 18 / 4000)
-    # prescribed speed, a light load: the mesh stiffness seen over one stage-1 mesh period
-    ds = ts.simulate(
-        train.replace(backlash_model="none"),
-        exp,
-        np.zeros((1, 2)),
-        channels=["theta1", "force1", "delta1"],
+def _seen_stiffness(model):
+    """Stage-1 mesh stiffness seen by the kernel, F / delta without mesh damping or
+    backlash, over one mesh period of a pinion at 1 rad/s; with the pinion phase."""
+    train = ts.reference_drive().replace(
+        backlash_model="none",
+        mesh_damping_ratio=np.zeros(2),
+        mesh_stiffness_model=model,
+        fourier_harmonics=25,
     )
+    period = 2 * math.pi / 18
+    exp = ts.SpeedStartup(omega=1.0, duration=period, output_dt=period / 1000)
+    ds = ts.simulate(train, exp, np.zeros((1, 2)), channels=["theta1", "force1", "delta1"])
     k = (ds.force1 / ds.delta1).values[0][1:]
+    return train, 18 * ds.theta1.values[0][1:], k
+
+
+def test_rectangular_mesh_stiffness_is_the_contact_wave():
+    train, phase, k = _seen_stiffness("rectangular")
     ks, kd = train.mesh_stiffness_single[0], train.mesh_stiffness_double[0]
     share = train.contact_ratio[0] - 1
-    # (force - c delta') / delta is k exactly; the damping part averages out over a period
-    assert np.median(k[k > 0.5 * (ks + kd)]) == pytest.approx(kd, rel=2e-2)
-    assert np.median(k[k < 0.5 * (ks + kd)]) == pytest.approx(ks, rel=2e-2)
-    frac = np.mean(k > 0.5 * (ks + kd))
-    assert frac == pytest.approx(share, abs=0.02)
+    expected = np.where((phase / (2 * math.pi)) % 1.0 < share, kd, ks)
+    np.testing.assert_allclose(k, expected, rtol=1e-12)
+
+
+def test_fourier_mesh_stiffness_is_the_series_of_the_wave():
+    train, phase, k = _seen_stiffness("fourier")
+    ks, kd = train.mesh_stiffness_single[0], train.mesh_stiffness_double[0]
+    s = train.contact_ratio[0] - 1
+    # rectangular wave kd on [0, 2 pi s), ks after: a_m = dk sin(2 pi m s) / (m pi),
+    # b_m = dk (1 - cos(2 pi m s)) / (m pi)
+    m = np.arange(1, 26)[:, None]
+    a = (kd - ks) * np.sin(2 * np.pi * m * s) / (m * np.pi)
+    b = (kd - ks) * (1 - np.cos(2 * np.pi * m * s)) / (m * np.pi)
+    expected = ks + s * (kd - ks) + (a * np.cos(m * phase) + b * np.sin(m * phase)).sum(axis=0)
+    np.testing.assert_allclose(k, expected, rtol=1e-10)
+    assert k.mean() == pytest.approx(ks + s * (kd - ks), rel=2e-3)
 
 
 def test_paper_mode_idles_until_the_pinion_turns_the_gap():

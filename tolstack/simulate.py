@@ -17,7 +17,7 @@ import xarray as xr
 from tolstack import validation as check
 from tolstack.experiment import Experiment
 from tolstack.kernel import layout as L
-from tolstack.kernel.ensemble import LANES, integrate
+from tolstack.kernel.ensemble import integrate
 from tolstack.train import BACKLASH_MODELS, MESH_MODELS, DriveTrain
 
 _BODY = ("motor", "gear 1", "gear 2", "gear 3", "gear 4", "load")
@@ -151,9 +151,8 @@ class KernelRun:
     metrics: np.ndarray = field(init=False)
     status: np.ndarray = field(init=False)
 
-    def integrate(self, lanes: int = LANES) -> None:
-        """Run :func:`tolstack.kernel.ensemble.integrate`, ``lanes`` realizations side
-        by side (1 is the plain one-realization-per-iteration loop)."""
+    def integrate(self) -> None:
+        """Run :func:`tolstack.kernel.ensemble.integrate`."""
         n = self.x0.shape[0]
         self.out = np.empty((n, len(self.channels), self.n_steps // self.every + 1))
         self.metrics = np.empty((n, L.NMETRIC))
@@ -175,7 +174,6 @@ class KernelRun:
             self.out,
             self.metrics,
             self.status,
-            lanes,
         )
 
     def dataset(self, gaps, experiment, train) -> xr.Dataset:

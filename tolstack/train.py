@@ -14,6 +14,7 @@ from scipy import linalg
 from tolstack import reference as ref
 from tolstack import validation as check
 from tolstack.kernel import layout as L
+from tolstack.kernel.mesh import fourier_coefficients
 
 MESH_MODELS = {
     "rectangular": L.MESH_RECTANGULAR,
@@ -177,20 +178,20 @@ class DriveTrain:
         ``motor="fixed"`` holds ``theta0`` (fixed or speed-driven motor, 9 modes);
         ``"free"`` includes the motor inertia (10 modes, one of them rigid-body at 0).
         """
-        rows = [_natural_frequencies(p, self.mesh_stiffness_model, motor) for p in self._rows()]
+        rows = [_natural_frequencies(p, self, motor) for p in self._rows()]
         return rows[0] if self.realizations is None else np.array(rows)
 
     def stability_limit(self, motor: str = "fixed") -> float:
         """Largest stable RK4 step [s]: ``2.6 / max|lambda|`` over the eigenvalues of
         the linearised engaged system (smallest over realizations)."""
-        return min(_eigen_limits(p, self.mesh_stiffness_model, motor)[0] for p in _unique(self))
+        return min(_eigen_limits(p, self, motor)[0] for p in _unique(self))
 
     def stable_dt(self, motor: str = "fixed") -> float:
         """The RK4 step [s] tolstack uses: ``SAFETY_FACTOR`` (0.5) of the stability
         limit, and at most a ``MIN_STEPS_PER_PERIOD`` (6)-th of the highest mode's period."""
         dts = []
         for p in _unique(self):
-            limit, omega = _eigen_limits(p, self.mesh_stiffness_model, motor)
+            limit, omega = _eigen_limits(p, self, motor)
             dts.append(min(SAFETY_FACTOR * limit, 2.0 * math.pi / (MIN_STEPS_PER_PERIOD * omega)))
         return min(dts)
 
@@ -203,28 +204,28 @@ class DriveTrain:
         """
         if self.realizations is not None:
             raise ValueError("`matrices`: the train has per-realization rows; use one row.")
-        return _matrices(self._rows()[0], self.mesh_stiffness_model, motor, mesh)
+        return _matrices(self._rows()[0], self, motor, mesh)
 
 
 def _unique(train: DriveTrain) -> np.ndarray:
     return np.unique(train._rows(), axis=0)
 
 
-def _mesh_stiffness(p, s, model, mesh):
+def _mesh_stiffness(p, s, train, mesh):
     ks, kd, share = p[L.KS1 + s], p[L.KD1 + s], p[L.SHARE1 + s]
     mean = ks + share * (kd - ks)
-    if mesh == "mean" or model == "constant":
+    if mesh == "mean" or train.mesh_stiffness_model == "constant":
         return mean
-    if model == "rectangular":
+    if train.mesh_stiffness_model == "rectangular":
         return kd
-    from tolstack.kernel.mesh import fourier_coefficients, stiffness
+    harmonics = train.fourier_harmonics
+    a, b = fourier_coefficients(ks, kd, share, harmonics)
+    phase = np.linspace(0.0, 2.0 * math.pi, 4001)[:, None]
+    m = np.arange(1, harmonics + 1)
+    return (mean + (a * np.cos(m * phase) + b * np.sin(m * phase)).sum(axis=1)).max()
 
-    a, b = fourier_coefficients(ks, kd, share, 20)
-    phase = np.linspace(0.0, 2.0 * math.pi, 2001)
-    return max(stiffness(x, ks, kd, share, L.MESH_FOURIER, a, b) for x in phase)
 
-
-def _matrices(p, model, motor, mesh):
+def _matrices(p, train, motor, mesh):
     check.one_of("motor", motor, ("fixed", "free"))
     check.one_of("mesh", mesh, ("stiffest", "mean"))
     n = L.NDOF
@@ -249,27 +250,27 @@ def _matrices(p, model, motor, mesh):
     ):
         g = np.zeros(n)
         g[tp], g[tw], g[yp], g[yw] = p[rp], -p[rw], -1.0, 1.0
-        K += _mesh_stiffness(p, s, model, mesh) * np.outer(g, g)
+        K += _mesh_stiffness(p, s, train, mesh) * np.outer(g, g)
         C += p[L.CT1 + s] * np.outer(g, g)
     C[:6, :6] += np.diag(p[L.CV0 : L.CV0 + 6] + p[L.TC0 : L.TC0 + 6] / p[L.WS])
     keep = slice(1, None) if motor == "fixed" else slice(None)
     return M[keep, keep], C[keep, keep], K[keep, keep]
 
 
-def _natural_frequencies(p, model, motor):
-    M, _, K = _matrices(p, model, motor, "stiffest")
+def _natural_frequencies(p, train, motor):
+    M, _, K = _matrices(p, train, motor, "stiffest")
     w2 = linalg.eigh(K, M, eigvals_only=True)
     return np.sqrt(np.clip(w2, 0.0, None)) / (2.0 * math.pi)
 
 
-def _eigen_limits(p, model, motor):
+def _eigen_limits(p, train, motor):
     """``(2.6 / max|lambda|, highest undamped angular frequency)`` of one parameter row."""
-    M, C, K = _matrices(p, model, motor, "stiffest")
+    M, C, K = _matrices(p, train, motor, "stiffest")
     n = M.shape[0]
     minv = np.diag(1.0 / np.diag(M))
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ C]])
     lam = np.abs(linalg.eigvals(A)).max()
-    omega = 2.0 * math.pi * _natural_frequencies(p, model, motor).max()
+    omega = 2.0 * math.pi * _natural_frequencies(p, train, motor).max()
     return STABILITY_RADIUS / lam, omega
 
 

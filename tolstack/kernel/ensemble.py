@@ -13,13 +13,14 @@ and mesh forces ``F_1, F_2`` from :func:`tolstack.kernel.mesh.force`::
 
 with shaft friction ``Tf_i = cv_i w_i + Tc_i tanh(w_i / w_s)``.
 
-Layout: realizations are processed in chunks of ``lanes`` side by side (structure of
-arrays: every state and parameter is a row of ``lanes`` values), one chunk per
-``prange`` iteration for the whole time loop, so the innermost loops run over lanes and
-vectorise. Every lane sees exactly the same floating-point operations whatever the
-chunk width, its position in the chunk or the thread that runs it: results are
-bit-identical for any ``lanes``, thread count or order of realizations (``lanes=1`` is
-the plain one-realization-per-iteration loop).
+Layout: realizations run in chunks of ``LANES`` side by side, one chunk per ``prange``
+iteration for the whole time loop. A chunk lives in one flat workspace ``W`` in which
+every state, stage, parameter and metric is a row of ``LANES`` values at an offset fixed
+at compile time (``W[row * LANES + lane]``). The innermost loops run over lanes, and
+because every access is to one array at constant distances, LLVM proves them
+independent and vectorises them without run-time alias checks. Every lane sees the
+same floating-point operations whatever its position in the chunk or the thread that
+runs it: results are bit-identical for any thread count or order of realizations.
 """
 
 import math
@@ -29,157 +30,230 @@ from numba import njit, prange
 
 from tolstack.kernel import layout as L
 from tolstack.kernel.excitation import step_sum
-from tolstack.kernel.mesh import TWO_PI, force, fourier_coefficients
+from tolstack.kernel.friction import tanh
+from tolstack.kernel.mesh import (
+    dead_zone_force,
+    fourier_coefficients,
+    idle_angle_force,
+    linear_force,
+    mean_stiffness,
+    rectangular_stiffness,
+)
 
-LANES = 16  # realizations side by side
+LANES = 16  # realizations side by side (the row stride of the workspace)
+
+# workspace rows (each LANES wide)
+X = 0  # state (20 rows)
+XS = X + L.NSTATE  # stage input
+K = XS + L.NSTATE  # stage derivative
+ACC = K + L.NSTATE  # k1 + 2 k2 + 2 k3 + k4
+AUX = ACC + L.NSTATE  # delta1, delta2, F1, F2, contact1, contact2 of the stage
+P = AUX + 6  # parameters (NPARAM rows)
+R = P + L.NPARAM  # reciprocal inertias J0..J5 and masses m1..m4
+M = R + L.NDOF  # running metrics
+PREV = M + L.NMETRIC  # contact state at the previous step, per mesh
+RATE = PREV + 2  # mesh deflection rates
+STIFF = RATE + 2  # mesh stiffness
+FOURIER = STIFF + 2  # a1, b1, a2, b2 Fourier coefficients (4 x n_harmonics rows)
+OPTIONS = {"error_model": "numpy", "cache": True}
 
 
-@njit(cache=True, error_model="numpy")
-def _prepare(params, lo, lanes, n_harmonics):
-    """Chunk parameters ``P`` (NPARAM, lanes), reciprocal inertias/masses ``R``
-    (10, lanes), Fourier coefficients (n_harmonics, lanes) x 4, and which shafts have
-    Coulomb friction. Lanes past the end repeat the last realization."""
-    n = params.shape[0]
-    P = np.empty((L.NPARAM, lanes))
-    for ln in range(lanes):
+@njit(inline="always", **OPTIONS)
+def _at(row, ln):
+    return row * LANES + ln
+
+
+@njit(**OPTIONS)
+def _workspace(x0, params, lo, n_harmonics):
+    """The workspace of the chunk of realizations from ``lo``: state, parameters,
+    reciprocals and Fourier coefficients; lanes past the last realization repeat it,
+    so that every loop runs over all ``LANES`` lanes (a trip count fixed at compile
+    time, which LLVM unrolls and vectorises)."""
+    n = x0.shape[0]
+    W = np.zeros((FOURIER + 4 * n_harmonics) * LANES)
+    for ln in range(LANES):
         r = min(lo + ln, n - 1)
+        for s in range(L.NSTATE):
+            W[_at(X + s, ln)] = x0[r, s]
         for i in range(L.NPARAM):
-            P[i, ln] = params[r, i]
-    R = np.empty((L.NDOF, lanes))
-    for ln in range(lanes):
+            W[_at(P + i, ln)] = params[r, i]
         for i in range(6):
-            R[i, ln] = 1.0 / P[L.J0 + i, ln]
+            W[_at(R + i, ln)] = 1.0 / params[r, L.J0 + i]
         for i in range(4):
-            R[6 + i, ln] = 1.0 / P[L.M1 + i, ln]
-    A1 = np.empty((n_harmonics, lanes))
-    B1 = np.empty((n_harmonics, lanes))
-    A2 = np.empty((n_harmonics, lanes))
-    B2 = np.empty((n_harmonics, lanes))
-    for ln in range(lanes):
-        a, b = fourier_coefficients(P[L.KS1, ln], P[L.KD1, ln], P[L.SHARE1, ln], n_harmonics)
-        A1[:, ln], B1[:, ln] = a, b
-        a, b = fourier_coefficients(P[L.KS2, ln], P[L.KD2, ln], P[L.SHARE2, ln], n_harmonics)
-        A2[:, ln], B2[:, ln] = a, b
-    coulomb = np.zeros(6, dtype=np.bool_)
-    for i in range(6):
-        for ln in range(lanes):
-            coulomb[i] |= P[L.TC0 + i, ln] != 0.0
-    return P, R, A1, B1, A2, B2, coulomb
+            W[_at(R + 6 + i, ln)] = 1.0 / params[r, L.M1 + i]
+        for s, (ks, kd, share) in enumerate(((L.KS1, L.KD1, L.SHARE1), (L.KS2, L.KD2, L.SHARE2))):
+            a, b = fourier_coefficients(params[r, ks], params[r, kd], params[r, share], n_harmonics)
+            for m in range(n_harmonics):
+                W[_at(FOURIER + (2 * s) * n_harmonics + m, ln)] = a[m]
+                W[_at(FOURIER + (2 * s + 1) * n_harmonics + m, ln)] = b[m]
+    return W
 
 
-@njit(cache=True, error_model="numpy")
-def _stiffness(phase, ks, kd, share, model, A, B, ln):
-    """Mesh stiffness [N/m] of lane ``ln`` at mesh phase ``z theta`` [rad] (MODEL.md §2):
-    rectangular single/double contact wave, its Fourier series, or the constant mean."""
-    mean = ks + share * (kd - ks)
-    if model == L.MESH_CONSTANT:
-        return mean
+@njit(**OPTIONS)
+def _deflections(W):
+    """Mesh deflections ``delta`` into ``AUX`` rows 0-1 and their rates into ``RATE``."""
+    for ln in range(LANES):
+        for s, (tp, tw, rp, rw, yp) in enumerate(
+            ((L.TH1, L.TH2, L.RB1, L.RB2, L.Y1), (L.TH3, L.TH4, L.RB3, L.RB4, L.Y3))
+        ):
+            rb_p, rb_w = W[_at(P + rp, ln)], W[_at(P + rw, ln)]
+            W[_at(AUX + s, ln)] = (
+                rb_p * W[_at(XS + tp, ln)]
+                - rb_w * W[_at(XS + tw, ln)]
+                - W[_at(XS + yp, ln)]
+                + W[_at(XS + yp + 1, ln)]
+            )
+            v = XS + L.NDOF
+            W[_at(RATE + s, ln)] = (
+                rb_p * W[_at(v + tp, ln)]
+                - rb_w * W[_at(v + tw, ln)]
+                - W[_at(v + yp, ln)]
+                + W[_at(v + yp + 1, ln)]
+            )
+
+
+@njit(**OPTIONS)
+def _stiffness(W, model, n_harmonics):
+    """Mesh stiffness [N/m] of both meshes into ``STIFF`` at the mesh phase
+    ``z theta_pinion`` [rad] (MODEL.md §2): rectangular single/double contact wave, its
+    Fourier series, or the constant mean ``k_s + share (k_d - k_s)``."""
+    if model == L.MESH_RECTANGULAR:
+        for ln in range(LANES):
+            _rectangular(W, 0, L.ZP1, L.TH1, L.KS1, L.KD1, L.SHARE1, ln)
+            _rectangular(W, 1, L.ZP2, L.TH3, L.KS2, L.KD2, L.SHARE2, ln)
+        return
+    for ln in range(LANES):
+        for s in range(2):
+            k_s, k_d = W[_at(P + L.KS1 + s, ln)], W[_at(P + L.KD1 + s, ln)]
+            W[_at(STIFF + s, ln)] = mean_stiffness(k_s, k_d, W[_at(P + L.SHARE1 + s, ln)])
     if model == L.MESH_FOURIER:
-        k = mean
-        for m in range(A.shape[0]):
-            k += A[m, ln] * math.cos((m + 1) * phase) + B[m, ln] * math.sin((m + 1) * phase)
-        return k
-    u = phase / TWO_PI
-    u -= math.floor(u)
-    return kd if u < share else ks
+        for s, tp in enumerate((L.TH1, L.TH3)):
+            first = FOURIER + 2 * s * n_harmonics
+            for ln in range(LANES):
+                phase = W[_at(P + L.ZP1 + s, ln)] * W[_at(XS + tp, ln)]
+                k = W[_at(STIFF + s, ln)]
+                for m in range(n_harmonics):
+                    k += W[_at(first + m, ln)] * math.cos((m + 1) * phase)
+                    k += W[_at(first + n_harmonics + m, ln)] * math.sin((m + 1) * phase)
+                W[_at(STIFF + s, ln)] = k
 
 
-@njit(cache=True, error_model="numpy")
-def rhs(
-    X,
-    P,
-    R,
-    A1,
-    B1,
-    A2,
-    B2,
-    coulomb,
-    load_torque,
-    motor_torque,
-    mesh_model,
-    backlash_model,
-    motor_mode,
-    D,
-    AUX,
-):
-    """Write ``dX/dt`` of the chunk state ``X`` (20, lanes) into ``D``; write
-    ``delta1, delta2, F1, F2, contact1, contact2`` into ``AUX`` (6, lanes).
+@njit(inline="always", **OPTIONS)
+def _rectangular(W, s, zp, tp, ks, kd, share, ln):
+    phase = W[_at(P + zp, ln)] * W[_at(XS + tp, ln)]
+    k_s, k_d, sh = W[_at(P + ks, ln)], W[_at(P + kd, ln)], W[_at(P + share, ln)]
+    W[_at(STIFF + s, ln)] = rectangular_stiffness(phase, k_s, k_d, sh)
 
-    ``load_torque``, ``motor_torque`` [N m] are this stage's excitation values.
-    """
-    for ln in range(X.shape[1]):
-        th0, th1, th2, th3, th4, th5 = X[0, ln], X[1, ln], X[2, ln], X[3, ln], X[4, ln], X[5, ln]
-        y1, y2, y3, y4 = X[6, ln], X[7, ln], X[8, ln], X[9, ln]
-        w0, w1, w2, w3, w4, w5 = X[10, ln], X[11, ln], X[12, ln], X[13, ln], X[14, ln], X[15, ln]
-        u1, u2, u3, u4 = X[16, ln], X[17, ln], X[18, ln], X[19, ln]
-        rb1, rb2, rb3, rb4 = P[L.RB1, ln], P[L.RB2, ln], P[L.RB3, ln], P[L.RB4, ln]
 
-        d1 = rb1 * th1 - rb2 * th2 - y1 + y2
-        d2 = rb3 * th3 - rb4 * th4 - y3 + y4
-        dd1 = rb1 * w1 - rb2 * w2 - u1 + u2
-        dd2 = rb3 * w3 - rb4 * w4 - u3 + u4
-        k_1 = _stiffness(
-            P[L.ZP1, ln] * th1, P[L.KS1, ln], P[L.KD1, ln], P[L.SHARE1, ln], mesh_model, A1, B1, ln
-        )
-        k_2 = _stiffness(
-            P[L.ZP2, ln] * th3, P[L.KS2, ln], P[L.KD2, ln], P[L.SHARE2, ln], mesh_model, A2, B2, ln
-        )
-        f1, s1 = force(
-            d1, dd1, k_1, P[L.CT1, ln], P[L.B1, ln], th1, 2.0 * P[L.B1, ln] / rb1, backlash_model
-        )
-        f2, s2 = force(
-            d2, dd2, k_2, P[L.CT2, ln], P[L.B2, ln], th3, 2.0 * P[L.B2, ln] / rb3, backlash_model
-        )
-
-        t01 = P[L.K1, ln] * (th0 - th1) + P[L.C1, ln] * (w0 - w1)
-        t23 = P[L.K2, ln] * (th2 - th3) + P[L.C2, ln] * (w2 - w3)
-        t45 = P[L.K3, ln] * (th4 - th5) + P[L.C3, ln] * (w4 - w5)
-        tf0 = P[L.CV0, ln] * w0
-        tf1 = P[L.CV0 + 1, ln] * w1
-        tf2 = P[L.CV0 + 2, ln] * w2
-        tf3 = P[L.CV0 + 3, ln] * w3
-        tf4 = P[L.CV0 + 4, ln] * w4
-        tf5 = P[L.CV0 + 5, ln] * w5
-
-        for i in range(L.NDOF):
-            D[i, ln] = X[L.NDOF + i, ln]
-        if motor_mode == L.MOTOR_TORQUE:
-            D[10, ln] = (motor_torque - t01 - tf0) * R[0, ln]
+@njit(**OPTIONS)
+def _forces(W, model):
+    """Mesh forces into ``AUX`` rows 2-3 and contact states into rows 4-5: dead zone,
+    the paper's idle angle, or none (:mod:`tolstack.kernel.mesh`)."""
+    for s, (ct, gp, tp, rp) in enumerate(
+        ((L.CT1, L.B1, L.TH1, L.RB1), (L.CT2, L.B2, L.TH3, L.RB3))
+    ):
+        if model == L.BACKLASH_DEAD_ZONE:
+            for ln in range(LANES):
+                delta, rate, k = W[_at(AUX + s, ln)], W[_at(RATE + s, ln)], W[_at(STIFF + s, ln)]
+                c, gap = W[_at(P + ct, ln)], W[_at(P + gp, ln)]
+                f, contact = dead_zone_force(delta, rate, k, c, gap)
+                W[_at(AUX + 2 + s, ln)], W[_at(AUX + 4 + s, ln)] = f, contact
+        elif model == L.BACKLASH_PAPER:
+            for ln in range(LANES):
+                delta, rate, k = W[_at(AUX + s, ln)], W[_at(RATE + s, ln)], W[_at(STIFF + s, ln)]
+                idle = 2.0 * W[_at(P + gp, ln)] / W[_at(P + rp, ln)]
+                f, contact = idle_angle_force(
+                    delta, rate, k, W[_at(P + ct, ln)], W[_at(XS + tp, ln)], idle
+                )
+                W[_at(AUX + 2 + s, ln)], W[_at(AUX + 4 + s, ln)] = f, contact
         else:
-            D[10, ln] = 0.0
-        D[11, ln] = (t01 - rb1 * f1 - tf1) * R[1, ln]
-        D[12, ln] = (-t23 + rb2 * f1 - tf2) * R[2, ln]
-        D[13, ln] = (t23 - rb3 * f2 - tf3) * R[3, ln]
-        D[14, ln] = (-t45 + rb4 * f2 - tf4) * R[4, ln]
-        D[15, ln] = (t45 - load_torque - tf5) * R[5, ln]
-        D[16, ln] = (-P[L.KY1, ln] * y1 - P[L.CY1, ln] * u1 + f1) * R[6, ln]
-        D[17, ln] = (-P[L.KY2, ln] * y2 - P[L.CY2, ln] * u2 - f1) * R[7, ln]
-        D[18, ln] = (-P[L.KY3, ln] * y3 - P[L.CY3, ln] * u3 + f2) * R[8, ln]
-        D[19, ln] = (-P[L.KY4, ln] * y4 - P[L.CY4, ln] * u4 - f2) * R[9, ln]
-        AUX[0, ln], AUX[1, ln], AUX[2, ln] = d1, d2, f1
-        AUX[3, ln], AUX[4, ln], AUX[5, ln] = f2, s1, s2
+            for ln in range(LANES):
+                delta, rate, k = W[_at(AUX + s, ln)], W[_at(RATE + s, ln)], W[_at(STIFF + s, ln)]
+                f, contact = linear_force(delta, rate, k, W[_at(P + ct, ln)])
+                W[_at(AUX + 2 + s, ln)], W[_at(AUX + 4 + s, ln)] = f, contact
+
+
+@njit(**OPTIONS)
+def rhs(W, load_torque, motor_torque, mesh_model, n_harmonics, backlash_model, motor_mode, coulomb):
+    """Write ``dX/dt`` of the stage input (rows ``XS``) into rows ``K`` and the mesh
+    state ``delta1, delta2, F1, F2, contact1, contact2`` into rows ``AUX``;
+    ``load_torque``, ``motor_torque`` [N m] are the stage's excitation values,
+    ``coulomb`` whether any lane has Coulomb friction on each shaft."""
+    for i in range(L.NDOF):
+        for ln in range(LANES):
+            W[_at(K + i, ln)] = W[_at(XS + L.NDOF + i, ln)]
+    _deflections(W)
+    _stiffness(W, mesh_model, n_harmonics)
+    _forces(W, backlash_model)
+    torque_motor = motor_mode == L.MOTOR_TORQUE
+    v = XS + L.NDOF
+    for ln in range(LANES):
+        th0, th1, th2 = W[_at(XS, ln)], W[_at(XS + 1, ln)], W[_at(XS + 2, ln)]
+        th3, th4, th5 = W[_at(XS + 3, ln)], W[_at(XS + 4, ln)], W[_at(XS + 5, ln)]
+        w0, w1, w2 = W[_at(v, ln)], W[_at(v + 1, ln)], W[_at(v + 2, ln)]
+        w3, w4, w5 = W[_at(v + 3, ln)], W[_at(v + 4, ln)], W[_at(v + 5, ln)]
+        f1, f2 = W[_at(AUX + 2, ln)], W[_at(AUX + 3, ln)]
+        t01 = W[_at(P + L.K1, ln)] * (th0 - th1) + W[_at(P + L.C1, ln)] * (w0 - w1)
+        t23 = W[_at(P + L.K2, ln)] * (th2 - th3) + W[_at(P + L.C2, ln)] * (w2 - w3)
+        t45 = W[_at(P + L.K3, ln)] * (th4 - th5) + W[_at(P + L.C3, ln)] * (w4 - w5)
+        tf0 = W[_at(P + L.CV0, ln)] * w0
+        motor = (motor_torque - t01 - tf0) * W[_at(R, ln)]
+        W[_at(K + 10, ln)] = motor if torque_motor else 0.0
+        W[_at(K + 11, ln)] = (
+            t01 - W[_at(P + L.RB1, ln)] * f1 - W[_at(P + L.CV0 + 1, ln)] * w1
+        ) * W[_at(R + 1, ln)]
+        W[_at(K + 12, ln)] = (
+            -t23 + W[_at(P + L.RB2, ln)] * f1 - W[_at(P + L.CV0 + 2, ln)] * w2
+        ) * W[_at(R + 2, ln)]
+        W[_at(K + 13, ln)] = (
+            t23 - W[_at(P + L.RB3, ln)] * f2 - W[_at(P + L.CV0 + 3, ln)] * w3
+        ) * W[_at(R + 3, ln)]
+        W[_at(K + 14, ln)] = (
+            -t45 + W[_at(P + L.RB4, ln)] * f2 - W[_at(P + L.CV0 + 4, ln)] * w4
+        ) * W[_at(R + 4, ln)]
+        W[_at(K + 15, ln)] = (t45 - load_torque - W[_at(P + L.CV0 + 5, ln)] * w5) * W[
+            _at(R + 5, ln)
+        ]
+        for g, sign in ((0, 1.0), (1, -1.0), (2, 1.0), (3, -1.0)):
+            f = f1 if g < 2 else f2
+            W[_at(K + 16 + g, ln)] = (
+                -W[_at(P + L.KY1 + g, ln)] * W[_at(XS + L.Y1 + g, ln)]
+                - W[_at(P + L.CY1 + g, ln)] * W[_at(v + L.Y1 + g, ln)]
+                + sign * f
+            ) * W[_at(R + 6 + g, ln)]
     for i in range(6):
         if coulomb[i]:
-            for ln in range(X.shape[1]):
-                D[10 + i, ln] -= (
-                    P[L.TC0 + i, ln] * math.tanh(X[10 + i, ln] / P[L.WS, ln]) * R[i, ln]
+            for ln in range(LANES):
+                w = W[_at(v + i, ln)]
+                W[_at(K + L.NDOF + i, ln)] -= (
+                    W[_at(P + L.TC0 + i, ln)] * tanh(w / W[_at(P + L.WS, ln)]) * W[_at(R + i, ln)]
                 )
 
 
-@njit(cache=True, error_model="numpy")
-def _axpy(Y, X, a, K):
-    """``Y = X + a K`` over a chunk (20, lanes)."""
-    for s in range(Y.shape[0]):
-        for ln in range(Y.shape[1]):
-            Y[s, ln] = X[s, ln] + a * K[s, ln]
+@njit(**OPTIONS)
+def _stage(W, h, weight):
+    """After a stage: ``ACC += weight K`` (``ACC = K`` for weight 0) and the next stage
+    input ``XS = X + h K``; one flat loop over all rows and lanes."""
+    for j in range(L.NSTATE * LANES):
+        k = W[K * LANES + j]
+        W[ACC * LANES + j] = k if weight == 0.0 else W[ACC * LANES + j] + weight * k
+        W[XS * LANES + j] = W[X * LANES + j] + h * k
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**OPTIONS)
+def _advance(W, sixth):
+    """``X += dt/6 (k1 + 2 k2 + 2 k3 + k4)`` and ``XS = X`` for the next step."""
+    for j in range(L.NSTATE * LANES):
+        x = W[X * LANES + j] + sixth * (W[ACC * LANES + j] + W[K * LANES + j])
+        W[X * LANES + j] = x
+        W[XS * LANES + j] = x
+
+
+@njit(**OPTIONS)
 def _chunk(
     x0,
     params,
     lo,
-    lanes,
     mesh_model,
     n_harmonics,
     backlash_model,
@@ -197,173 +271,131 @@ def _chunk(
     status,
 ):
     n = x0.shape[0]
-    width = min(lanes, n - lo)
-    P, R, A1, B1, A2, B2, coulomb = _prepare(params, lo, lanes, n_harmonics)
-    X = np.empty((L.NSTATE, lanes))
-    for ln in range(lanes):
-        X[:, ln] = x0[min(lo + ln, n - 1)]
-    XS = np.empty_like(X)
-    K1 = np.empty_like(X)
-    K2 = np.empty_like(X)
-    K3 = np.empty_like(X)
-    K4 = np.empty_like(X)
-    AUX = np.empty((6, lanes))
-    SCRATCH = np.empty((6, lanes))
-    M = np.zeros((L.NMETRIC, lanes))
-    PREV = np.zeros((2, lanes))
-    failed = np.zeros(lanes, dtype=np.int8)
+    width = min(LANES, n - lo)
+    W = _workspace(x0, params, lo, n_harmonics)
+    coulomb = np.zeros(6, dtype=np.bool_)
+    for i in range(6):
+        for ln in range(LANES):
+            coulomb[i] |= W[_at(P + L.TC0 + i, ln)] != 0.0
+    for j in range(L.NSTATE * LANES):
+        W[XS * LANES + j] = W[X * LANES + j]
+    failed = np.zeros(LANES, dtype=np.int8)
     half = 0.5 * dt
+    sixth = dt / 6.0
     for i in range(n_steps + 1):
         t = i * dt
-        tl0 = step_sum(t, load_const, load_steps)
-        tm0 = step_sum(t, motor_const, motor_steps)
         rhs(
-            X,
-            P,
-            R,
-            A1,
-            B1,
-            A2,
-            B2,
-            coulomb,
-            tl0,
-            tm0,
+            W,
+            step_sum(t, load_const, load_steps),
+            step_sum(t, motor_const, motor_steps),
             mesh_model,
+            n_harmonics,
             backlash_model,
             motor_mode,
-            K1,
-            AUX,
+            coulomb,
         )
-        _accumulate(M, AUX, PREV, i)
+        _accumulate(W, i)
         if i % every == 0:
-            _output(X, AUX, failed, channels, out, lo, width, i // every)
+            _output(W, failed, channels, out, lo, width, i // every)
         if i == n_steps:
             break
-        tl1 = step_sum(t + half, load_const, load_steps)
-        tm1 = step_sum(t + half, motor_const, motor_steps)
-        tl2 = step_sum(t + dt, load_const, load_steps)
-        tm2 = step_sum(t + dt, motor_const, motor_steps)
-        _axpy(XS, X, half, K1)
+        _stage(W, half, 0.0)
+        torque_half = step_sum(t + half, load_const, load_steps)
+        motor_half = step_sum(t + half, motor_const, motor_steps)
         rhs(
-            XS,
-            P,
-            R,
-            A1,
-            B1,
-            A2,
-            B2,
-            coulomb,
-            tl1,
-            tm1,
+            W, torque_half, motor_half, mesh_model, n_harmonics, backlash_model, motor_mode, coulomb
+        )
+        _stage(W, half, 2.0)
+        rhs(
+            W, torque_half, motor_half, mesh_model, n_harmonics, backlash_model, motor_mode, coulomb
+        )
+        _stage(W, dt, 2.0)
+        rhs(
+            W,
+            step_sum(t + dt, load_const, load_steps),
+            step_sum(t + dt, motor_const, motor_steps),
             mesh_model,
+            n_harmonics,
             backlash_model,
             motor_mode,
-            K2,
-            SCRATCH,
-        )
-        _axpy(XS, X, half, K2)
-        rhs(
-            XS,
-            P,
-            R,
-            A1,
-            B1,
-            A2,
-            B2,
             coulomb,
-            tl1,
-            tm1,
-            mesh_model,
-            backlash_model,
-            motor_mode,
-            K3,
-            SCRATCH,
         )
-        _axpy(XS, X, dt, K3)
-        rhs(
-            XS,
-            P,
-            R,
-            A1,
-            B1,
-            A2,
-            B2,
-            coulomb,
-            tl2,
-            tm2,
-            mesh_model,
-            backlash_model,
-            motor_mode,
-            K4,
-            SCRATCH,
-        )
-        sixth = dt / 6.0
-        for s in range(L.NSTATE):
-            for ln in range(lanes):
-                X[s, ln] += sixth * (K1[s, ln] + 2.0 * K2[s, ln] + 2.0 * K3[s, ln] + K4[s, ln])
+        _advance(W, sixth)
     for ln in range(width):
         status[lo + ln] = failed[ln]
         for k in range(L.NMETRIC):
-            metrics[lo + ln, k] = np.nan if failed[ln] else M[k, ln]
+            metrics[lo + ln, k] = np.nan if failed[ln] else W[_at(M + k, ln)]
         if not failed[ln]:
-            metrics[lo + ln, L.DTE_RMS1] = math.sqrt(M[L.DTE_RMS1, ln] / (n_steps + 1))
-            metrics[lo + ln, L.DTE_RMS2] = math.sqrt(M[L.DTE_RMS2, ln] / (n_steps + 1))
+            for k in (L.DTE_RMS1, L.DTE_RMS2):
+                metrics[lo + ln, k] = math.sqrt(W[_at(M + k, ln)] / (n_steps + 1))
 
 
-@njit(cache=True, error_model="numpy")
-def _output(X, AUX, failed, channels, out, lo, width, k):
+@njit(**OPTIONS)
+def _output(W, failed, channels, out, lo, width, k):
     """At an output step: check each lane, write its channels (NaN once failed) and
-    flush its tiny state components."""
+    flush tiny state components.
+
+    Components below ``L.TINY`` are physically zero; a decaying one (a disengaged gear
+    coming to rest) would otherwise sink into subnormal numbers, on which x86
+    arithmetic is a hundred times slower."""
     for ln in range(width):
         if failed[ln] == L.OK:
             total = 0.0
             for s in range(L.NSTATE):
-                total += X[s, ln]
+                total += W[_at(X + s, ln)]
             if not math.isfinite(total):
                 failed[ln] = L.NON_FINITE
-            elif abs(AUX[0, ln]) > L.DIVERGED_DEFLECTION or abs(AUX[1, ln]) > L.DIVERGED_DEFLECTION:
+            elif (
+                abs(W[_at(AUX, ln)]) > L.DIVERGED_DEFLECTION
+                or abs(W[_at(AUX + 1, ln)]) > L.DIVERGED_DEFLECTION
+            ):
                 failed[ln] = L.DIVERGED
         for j in range(channels.shape[0]):
-            out[lo + ln, j, k] = np.nan if failed[ln] else _channel(channels[j], X, AUX, ln)
-    for s in range(L.NSTATE):
-        for ln in range(X.shape[1]):
-            if abs(X[s, ln]) < L.TINY:
-                X[s, ln] = 0.0
+            out[lo + ln, j, k] = np.nan if failed[ln] else W[_at(_row(channels[j]), ln)]
+    for j in range(L.NSTATE * LANES):
+        if abs(W[X * LANES + j]) < L.TINY:
+            W[X * LANES + j] = 0.0
+            W[XS * LANES + j] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def _channel(c, X, AUX, ln):
+@njit(**OPTIONS)
+def _row(c):
+    """Workspace row of output channel ``c`` at an output step (state rows ``X``,
+    mesh rows ``AUX``)."""
+    if c < L.CH_SPEED:
+        return X + c
     if c < L.CH_Y:
-        return X[c, ln] if c < L.CH_SPEED else X[L.NDOF + c - L.CH_SPEED, ln]
+        return X + L.NDOF + c - L.CH_SPEED
+    if c < L.CH_YDOT:
+        return X + L.Y1 + c - L.CH_Y
     if c < L.CH_DELTA1:
-        return X[L.Y1 + c - L.CH_Y, ln] if c < L.CH_YDOT else X[L.NDOF + L.Y1 + c - L.CH_YDOT, ln]
-    return AUX[c - L.CH_DELTA1, ln]
+        return X + L.NDOF + L.Y1 + c - L.CH_YDOT
+    return AUX + c - L.CH_DELTA1
 
 
-@njit(cache=True, error_model="numpy")
-def _accumulate(M, AUX, PREV, i):
-    """Update the running metrics with the mesh state ``AUX`` at step ``i``.
+@njit(**OPTIONS)
+def _accumulate(W, i):
+    """Update the running metrics with the mesh state of step ``i`` (rows ``AUX``)."""
+    for ln in range(LANES):
+        d1, d2 = W[_at(AUX, ln)], W[_at(AUX + 1, ln)]
+        s1, s2 = W[_at(AUX + 4, ln)], W[_at(AUX + 5, ln)]
+        p1, p2 = W[_at(PREV, ln)], W[_at(PREV + 1, ln)]
+        W[_at(M + L.DTE_PEAK1, ln)] = max(W[_at(M + L.DTE_PEAK1, ln)], abs(d1))
+        W[_at(M + L.DTE_PEAK2, ln)] = max(W[_at(M + L.DTE_PEAK2, ln)], abs(d2))
+        W[_at(M + L.DTE_RMS1, ln)] += d1 * d1
+        W[_at(M + L.DTE_RMS2, ln)] += d2 * d2
+        W[_at(M + L.FORCE_PEAK1, ln)] = max(W[_at(M + L.FORCE_PEAK1, ln)], abs(W[_at(AUX + 2, ln)]))
+        W[_at(M + L.FORCE_PEAK2, ln)] = max(W[_at(M + L.FORCE_PEAK2, ln)], abs(W[_at(AUX + 3, ln)]))
+        later = 1.0 if i > 0 else 0.0
+        W[_at(M + L.LOSSES1, ln)] += later * (1.0 if p1 != 0.0 and s1 == 0.0 else 0.0)
+        W[_at(M + L.IMPACTS1, ln)] += later * (1.0 if p1 == 0.0 and s1 != 0.0 else 0.0)
+        W[_at(M + L.LOSSES2, ln)] += later * (1.0 if p2 != 0.0 and s2 == 0.0 else 0.0)
+        W[_at(M + L.IMPACTS2, ln)] += later * (1.0 if p2 == 0.0 and s2 != 0.0 else 0.0)
+        W[_at(PREV, ln)] = s1
+        W[_at(PREV + 1, ln)] = s2
 
-    State components below ``L.TINY`` are flushed to zero at output steps: they are
-    physically zero, and a decaying one (a disengaged gear coming to rest) would sink
-    into subnormal numbers, on which x86 arithmetic is a hundred times slower."""
-    for ln in range(M.shape[1]):
-        M[L.DTE_PEAK1, ln] = max(M[L.DTE_PEAK1, ln], abs(AUX[0, ln]))
-        M[L.DTE_PEAK2, ln] = max(M[L.DTE_PEAK2, ln], abs(AUX[1, ln]))
-        M[L.DTE_RMS1, ln] += AUX[0, ln] * AUX[0, ln]
-        M[L.DTE_RMS2, ln] += AUX[1, ln] * AUX[1, ln]
-        M[L.FORCE_PEAK1, ln] = max(M[L.FORCE_PEAK1, ln], abs(AUX[2, ln]))
-        M[L.FORCE_PEAK2, ln] = max(M[L.FORCE_PEAK2, ln], abs(AUX[3, ln]))
-        if i > 0:
-            M[L.LOSSES1, ln] += 1.0 if PREV[0, ln] != 0.0 and AUX[4, ln] == 0.0 else 0.0
-            M[L.IMPACTS1, ln] += 1.0 if PREV[0, ln] == 0.0 and AUX[4, ln] != 0.0 else 0.0
-            M[L.LOSSES2, ln] += 1.0 if PREV[1, ln] != 0.0 and AUX[5, ln] == 0.0 else 0.0
-            M[L.IMPACTS2, ln] += 1.0 if PREV[1, ln] == 0.0 and AUX[5, ln] != 0.0 else 0.0
-        PREV[0, ln] = AUX[4, ln]
-        PREV[1, ln] = AUX[5, ln]
 
-
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, **OPTIONS)
 def integrate(
     x0,
     params,
@@ -382,7 +414,6 @@ def integrate(
     out,
     metrics,
     status,
-    lanes=LANES,
 ):
     """Integrate every realization from ``x0`` over ``n_steps`` RK4 steps of ``dt``.
 
@@ -409,16 +440,13 @@ def integrate(
         Running metrics over every step, written in place (NaN after a failure).
     status : ndarray of int8, shape (n,)
         ``OK``, ``NON_FINITE`` or ``DIVERGED``, checked at output steps.
-    lanes : int
-        Realizations side by side in one chunk.
     """
     n = x0.shape[0]
-    for c in prange((n + lanes - 1) // lanes):
+    for c in prange((n + LANES - 1) // LANES):
         _chunk(
             x0,
             params,
-            c * lanes,
-            lanes,
+            c * LANES,
             mesh_model,
             n_harmonics,
             backlash_model,

@@ -5,8 +5,6 @@ import math
 import numpy as np
 from numba import njit
 
-from tolstack.kernel.layout import BACKLASH_DEAD_ZONE, BACKLASH_PAPER, MESH_CONSTANT, MESH_FOURIER
-
 TWO_PI = 2.0 * math.pi
 
 
@@ -28,43 +26,46 @@ def fourier_coefficients(k_single, k_double, share, n):
 
 
 @njit(cache=True, error_model="numpy")
-def stiffness(phase, k_single, k_double, share, model, a, b):
-    """Mesh stiffness [N/m] at mesh phase ``z_pinion * theta_pinion`` [rad].
+def mean_stiffness(k_single, k_double, share):
+    """Mean mesh stiffness [N/m] over a mesh period: ``k_s + share (k_d - k_s)``, the
+    ``"constant"`` model and the zeroth term of the Fourier series."""
+    return k_single + share * (k_double - k_single)
 
-    ``model`` 0: rectangular single/double contact wave; 1: its Fourier series with
-    coefficients ``a, b``; 2: the constant mean ``k_single + share (k_double - k_single)``.
-    """
-    if model == MESH_CONSTANT:
-        return k_single + share * (k_double - k_single)
-    if model == MESH_FOURIER:
-        k = k_single + share * (k_double - k_single)
-        for m in range(a.shape[0]):
-            k += a[m] * math.cos((m + 1) * phase) + b[m] * math.sin((m + 1) * phase)
-        return k
+
+@njit(cache=True, error_model="numpy")
+def rectangular_stiffness(phase, k_single, k_double, share):
+    """Mesh stiffness [N/m] at mesh phase ``z_pinion * theta_pinion`` [rad]: ``k_double``
+    on the first ``share`` (contact ratio - 1) of each mesh period, ``k_single`` after."""
     u = phase / TWO_PI
-    u -= math.floor(u)
+    u -= np.floor(u)
     return k_double if u < share else k_single
 
 
 @njit(cache=True, error_model="numpy")
-def force(delta, ddelta, k, c, gap, pinion_angle, idle_angle, model):
-    """Mesh force [N] along the line of action and the contact state, branch-free in
-    the realization so that a loop over realizations vectorises.
+def dead_zone_force(delta, ddelta, k, c, gap):
+    """Mesh force [N] along the line of action and contact state of the symmetric dead
+    zone (MODEL.md §2), branch-free so that a loop over realizations vectorises.
 
-    Dead zone (``model`` 0): no force while ``|delta| < gap``, else
-    ``k (delta -+ gap) + c ddelta``, written ``k (max(delta - gap, 0) + min(delta + gap, 0))``;
-    contact +1 on the drive flank, -1 on the back flank, 0 in the gap. At
-    ``|delta| = gap`` the elastic part is zero either way; counting that point as
-    contact makes ``gap = 0`` the linear model exactly.
-    Paper (1): ``k delta + c ddelta`` once the pinion has turned past ``idle_angle``,
-    zero before. None (2): ``k delta + c ddelta``, always in contact.
+    No force while ``|delta| < gap``, else ``k (delta -+ gap) + c ddelta``, written
+    ``k (max(delta - gap, 0) + min(delta + gap, 0))``; contact +1 on the drive flank,
+    -1 on the back flank, 0 in the gap. At ``|delta| = gap`` the elastic part is zero
+    either way; counting that point as contact makes ``gap = 0`` the linear model exactly.
     """
-    if model == BACKLASH_DEAD_ZONE:
-        drive = 1.0 if delta >= gap else 0.0
-        back = 1.0 if delta <= -gap and delta < 0.0 else 0.0  # delta = gap = 0: drive
-        elastic = max(delta - gap, 0.0) + min(delta + gap, 0.0)
-        return k * elastic + c * ddelta * (drive + back), drive - back
-    if model == BACKLASH_PAPER:
-        engaged = 1.0 if pinion_angle > idle_angle else 0.0
-        return engaged * (k * delta + c * ddelta), engaged
+    drive = 1.0 if delta >= gap else 0.0
+    back = 1.0 if delta <= -gap and delta < 0.0 else 0.0  # delta = gap = 0: drive
+    elastic = max(delta - gap, 0.0) + min(delta + gap, 0.0)
+    return k * elastic + c * ddelta * (drive + back), drive - back
+
+
+@njit(cache=True, error_model="numpy")
+def idle_angle_force(delta, ddelta, k, c, pinion_angle, idle_angle):
+    """The paper's start-up correction: ``k delta + c ddelta`` once the pinion has turned
+    past ``idle_angle`` [rad], zero before; contact 1 once engaged."""
+    engaged = 1.0 if pinion_angle > idle_angle else 0.0
+    return engaged * (k * delta + c * ddelta), engaged
+
+
+@njit(cache=True, error_model="numpy")
+def linear_force(delta, ddelta, k, c):
+    """No backlash: ``k delta + c ddelta``, always in contact."""
     return k * delta + c * ddelta, 1.0
