@@ -21,7 +21,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/return_difference.py
-	$(BIN)/python benchmarks/dynamics.py
+	cd benchmarks && ../$(BIN)/python dynamics.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check tolstack tests studies benchmarks
