@@ -13,8 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from tolstack import return_difference as rd
 from tolstack import validation as check
+from tolstack.return_difference import (
+    PAPER_CONSTANT,
+    ReturnDifference,
+    chain_return_difference,
+    sample_chain,
+)
 from tolstack.tolerance import Deviation
 
 
@@ -141,12 +146,16 @@ class Chain:
             ]
         return names
 
-    def return_difference(self, constant: float = rd.PAPER_CONSTANT) -> rd.ReturnDifference:
+    def deviations(self) -> list[Deviation]:
+        """The toleranced inputs in the order of :meth:`tolerance_names`."""
+        return [d for s in self.stages for d in s.tolerances.values()]
+
+    def return_difference(self, constant: float = PAPER_CONSTANT) -> ReturnDifference:
         """Closed-form return difference at the output shaft (paper §3.1, MODEL.md §1)."""
-        return rd.chain_return_difference(self, constant)
+        return chain_return_difference(self, constant)
 
     def sample(
-        self, n: int, seed: int, method: str = "lhs", constant: float = rd.PAPER_CONSTANT
+        self, n: int, seed: int, method: str = "lhs", constant: float = PAPER_CONSTANT
     ) -> pd.DataFrame:
         """Monte Carlo of the chain's return difference; one row a sample.
 
@@ -155,7 +164,7 @@ class Chain:
         ``stageK.return_difference_arcmin``, and the chain's ``return_difference_arcmin``
         at the output shaft. See :func:`tolstack.return_difference.sample_chain`.
         """
-        return rd.sample_chain(self, n, seed, method, constant)
+        return sample_chain(self, n, seed, method, constant)
 
     def half_gaps(self, samples: pd.DataFrame) -> np.ndarray:
         """Line-of-action half-gaps [m], shape (n, stages), of sampled backlash."""

@@ -228,23 +228,46 @@ def sample_chain(
         ``stageK.return_difference_arcmin`` (driven shaft) and
         ``return_difference_arcmin`` (output shaft).
     """
-    constant = _check_constant(constant)
+    _check_constant(constant)
     names = chain.tolerance_names()
     u = unit_sample(n, len(names), seed, method)
+    deviations = {}
+    for col, (name, deviation) in enumerate(zip(names, chain.deviations(), strict=True)):
+        deviations[name] = deviation.quantile(u[:, col])
+    return evaluate_chain(chain, deviations, constant)
+
+
+def evaluate_chain(chain, deviations: dict, constant: float = PAPER_CONSTANT) -> pd.DataFrame:
+    """Backlash and return difference of a chain for given deviations.
+
+    Parameters
+    ----------
+    chain : Chain
+    deviations : dict of str to ndarray, shape (n,)  [µm]
+        One array per name of ``chain.tolerance_names()``.
+    constant : float
+        ``C`` of the formula (see :func:`return_difference`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The columns of :func:`sample_chain`.
+    """
+    constant = _check_constant(constant)
+    names = iter(chain.tolerance_names())
     columns: dict[str, np.ndarray] = {}
-    output = np.zeros(u.shape[0])
-    col = 0
+    output = 0.0
     for k, (stage, factor) in enumerate(zip(chain.stages, chain.output_factors, strict=True)):
-        total = np.zeros(u.shape[0])
-        for deviation in stage.tolerances.values():
-            x = deviation.quantile(u[:, col])
-            columns[f"{names[col]}_um"] = x
-            total += x
-            col += 1
+        total = 0.0
+        for _ in stage.tolerances:
+            name = next(names)
+            x = np.asarray(deviations[name], dtype=float)
+            columns[f"{name}_um"] = x
+            total = total + x
         backlash = 2.0 * math.tan(math.radians(stage.pressure_angle)) * total
         angle = _arcmin_per_um(stage, constant) * backlash
         columns[f"stage{k + 1}.backlash_um"] = backlash
         columns[f"stage{k + 1}.return_difference_arcmin"] = angle
-        output += factor * angle
+        output = output + factor * angle
     columns["return_difference_arcmin"] = output
     return pd.DataFrame(columns)

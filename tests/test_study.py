@@ -1,0 +1,188 @@
+"""Studies: the study file's validation, resumable chunked runs, Dask, and the results."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tolstack.results import open_results
+from tolstack.runner import run_study
+from tolstack.study import StudyError, load_study
+
+TINY = """
+name = "tiny"
+[inputs.thickness.gear4]
+distribution = "uniform"
+[inputs.mesh_stiffness_double.stage2]
+upper = 10
+lower = -10
+distribution = "uniform"
+[[experiments]]
+name = "pulse"
+type = "torque_pulse"
+duration = {duration}
+output_dt = 1e-4
+off = [0.01, 0.011]
+gap_position = "drive"
+[[experiments]]
+name = "startup"
+type = "speed_startup"
+omega = 10.0
+duration = 0.01
+output_dt = 1e-4
+[sampling]
+method = "lhs"
+n = 12
+seed = 3
+[run]
+chunk = {chunk}
+[outputs]
+traces = ["theta5", "delta2"]
+trace_realizations = 3
+"""
+
+
+def write(tmp_path, name="tiny.toml", chunk=5, duration=0.02):
+    path = tmp_path / name
+    path.write_text(TINY.format(chunk=chunk, duration=duration))
+    return path
+
+
+def run(path, out, **kw):
+    run_study(load_study(path), out, progress=False, **kw)
+    return pd.read_parquet(out / "results.parquet")
+
+
+def test_every_mistake_is_reported_at_once_with_its_key_path(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("""
+colour = "red"
+[drive]
+name = "mine"
+[drive.override]
+mesh_stiffness_model = "sawtooth"
+[inputs.thickness.gear2]
+upper = 10
+lower = 20
+[inputs.thickness.gear7]
+upper = 1
+[inputs.centre_distance.stage1]
+limit = "wide"
+[inputs.mesh_stiffness_double.stage2]
+lower = -150
+[[experiments]]
+type = "torque_pulse"
+duration = -1
+[[experiments]]
+type = "sine"
+[sampling]
+method = "halton"
+n = 1
+[outputs]
+traces = ["theta9"]
+""")
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    text = str(info.value)
+    expected = [
+        "`colour` = 'red': unknown key",
+        "`drive.name` = 'mine': must be 'reference'",
+        "`drive.override.mesh_stiffness_model` = 'sawtooth': must be one of",
+        "`inputs.thickness.gear2.upper` = 10: must be >= `lower` = 20",
+        "`inputs.thickness.gear7` = {'upper': 1}: unknown key; known: gear1, gear2",
+        "`inputs.centre_distance.stage1.limit` = 'wide': must be a number",
+        "`inputs.mesh_stiffness_double.stage2.lower` = -150",
+        "`experiments[0].duration` = -1: must be > 0",
+        "`experiments[1].type` = 'sine': must be one of torque_pulse, speed_startup, custom",
+        "`sampling.method` = 'halton': must be one of",
+        "`outputs.traces[0]` = 'theta9': must be a channel",
+    ]
+    for line in expected:
+        assert line in text, line
+    assert text.startswith(f"{len(text.splitlines()) - 1} mistakes in the study file")
+    assert all(line.startswith(str(path)) for line in text.splitlines()[1:])
+
+
+def test_chunk_size_does_not_change_the_results(tmp_path):
+    a = run(write(tmp_path, "a.toml", chunk=5), tmp_path / "a")
+    b = run(write(tmp_path, "b.toml", chunk=12), tmp_path / "b")
+    pd.testing.assert_frame_equal(a, b)
+    assert len(a) == 24 and (a["status"] == 0).all()
+
+
+def test_results_round_trip_through_open_results(tmp_path):
+    path = write(tmp_path)
+    run(path, tmp_path / "out")
+    res = open_results(tmp_path / "out")
+    pd.testing.assert_frame_equal(res.samples, load_study(path).samples())
+    assert res.manifest["seed"] == 3 and res.manifest["digest"] == load_study(path).digest
+    assert res.metrics.index.names == ["experiment", "realization"]
+    assert list(res.traces) == ["pulse", "startup"]
+    assert list(res.traces["pulse"].realization.values) == [0, 1, 2]
+    assert res.traces["pulse"].theta5.attrs["units"] == "rad"
+    assert (res.status == "ok").all().all()
+    tidy = res.tidy()
+    assert {"experiment", "realization", "quantity", "value", "return_difference_arcmin"} <= set(
+        tidy.columns
+    )
+    table = res.table("pulse")
+    assert len(table) == 12 and "dte_peak2" in table and "stage2.half_gap_m" in table
+    # the sampled mesh stiffness reached the dynamics: it changes the peak mesh force
+    assert table["force_peak2"].nunique() > 1 or table["dte_rms2"].nunique() > 1
+
+
+def test_a_changed_study_file_is_not_mixed_into_old_results(tmp_path):
+    run(write(tmp_path, chunk=5), tmp_path / "out")
+    with pytest.raises(StudyError, match="different study file"):
+        run(write(tmp_path, chunk=6), tmp_path / "out")
+
+
+def test_killed_run_resumes_to_the_same_results(tmp_path):
+    # chunks of one realization, each a fraction of a second: SIGKILL lands mid-way
+    path = write(tmp_path, chunk=1, duration=1.0)
+    out = tmp_path / "killed"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cmd = [
+        sys.executable,
+        "-m",
+        "tolstack.cli",
+        "run",
+        str(path),
+        "--out",
+        str(out),
+        "--no-report",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while len(list(out.glob("chunks/*/*.parquet"))) < 4 and time.time() < deadline:
+        assert proc.poll() is None, "the run finished before it could be killed"
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = list(out.glob("chunks/*/*.parquet"))
+    assert 4 <= len(finished) < 24 and not (out / "results.parquet").exists()
+    resumed = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    assert f"ran {24 - len(finished)} in" in resumed.stdout
+    straight = run(path, tmp_path / "straight")
+    again = pd.read_parquet(out / "results.parquet")
+    pd.testing.assert_frame_equal(again, straight)
+    assert not again.index.duplicated().any()
+    assert sorted(again.index.get_level_values("realization").unique()) == list(range(12))
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_local_results_bit_for_bit(tmp_path):
+    path = write(tmp_path)
+    local = run(path, tmp_path / "local")
+    dask = run(path, tmp_path / "dask", scheduler="dask")
+    pd.testing.assert_frame_equal(local, dask, check_exact=True)
+    assert np.array_equal(
+        open_results(tmp_path / "local").traces["pulse"].theta5.values,
+        open_results(tmp_path / "dask").traces["pulse"].theta5.values,
+    )
