@@ -13,8 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 study: $(STAMP)
-	$(BIN)/python studies/return_difference.py --out reports/return_difference
-	$(BIN)/python studies/paper_experiments.py --out reports/paper
+	$(BIN)/tolstack run studies/tolerance.toml --out reports/tolerance
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -120,3 +120,55 @@ def load_response(time, angles: dict, release: float, path=None) -> plt.Figure:
     ax.set_ylabel("load angle [mrad]")
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def contribution_bars(shares, path=None) -> plt.Figure:
+    """The chain's closed-form variance shares [%] per tolerance, largest first."""
+    shares = shares.sort_values(ascending=True)
+    fig, ax = plt.subplots(figsize=(7, 0.4 * len(shares) + 1.2))
+    ax.barh(shares.index, shares.values, color="C0")
+    for y, v in enumerate(shares.values):
+        ax.text(v, y, f" {v:.1f} %", va="center", fontsize=8)
+    ax.set_xlabel("share of the return difference's variance [%]")
+    ax.set_xlim(0, max(100.0, shares.max() * 1.15))
+    return _save(fig, path)
+
+
+def index_bars(table, value: str, conf: str, title: str, path=None) -> plt.Figure:
+    """Sensitivity indices with their confidence intervals; hatched where the interval
+    contains zero (not distinguishable from zero). ``table`` is indexed by input."""
+    t = table.sort_values(value)
+    fig, ax = plt.subplots(figsize=(7, 0.4 * len(t) + 1.2))
+    clear = (t[value] - t[conf]) > 0
+    ax.barh(
+        t.index,
+        t[value],
+        xerr=t[conf],
+        color=np.where(clear, "C0", "0.8"),
+        hatch=None,
+        capsize=3,
+        error_kw={"lw": 1},
+    )
+    for y, ok in enumerate(clear):
+        if not ok:
+            ax.text(0, y, "  not distinguishable from 0", va="center", fontsize=7, color="0.3")
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel(f"{value} (bars: {conf})")
+    ax.set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def percentile_bands(time, traces, label: str, scale: float = 1.0, path=None) -> plt.Figure:
+    """5-95 % and 25-75 % bands and the median of an ensemble of traces
+    (``traces`` shape (realizations, time)), multiplied by ``scale`` for display."""
+    x = np.asarray(traces) * scale
+    q = np.nanpercentile(x, [5, 25, 50, 75, 95], axis=0)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.fill_between(time, q[0], q[4], color="C0", alpha=0.2, lw=0, label="5-95 %")
+    ax.fill_between(time, q[1], q[3], color="C0", alpha=0.4, lw=0, label="25-75 %")
+    ax.plot(time, q[2], color="C0", lw=0.8, label="median")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(label)
+    ax.set_title(f"{x.shape[0]} sampled realizations", fontsize=10)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -3,6 +3,7 @@
 Layout of a results folder::
 
     manifest.json          study file hash, seed, package versions, step sizes, runs
+    study.toml             the study file, as run
     samples.parquet        every realization's inputs, drawn once, written first
     chunks/<experiment>/<first>-<last>.parquet   one finished chunk of metrics
     chunks/<experiment>/<first>-<last>.nc        its kept traces, if any
@@ -144,6 +145,8 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = _manifest(study, out)
+    if not (out / "study.toml").exists():
+        atomic_write(out / "study.toml", lambda p: p.write_bytes(study.path.read_bytes()))
     samples_path = out / "samples.parquet"
     if not samples_path.exists():
         atomic_write(samples_path, study.samples().to_parquet)

@@ -1,0 +1,135 @@
+"""Sensitivity indices and decision tables against known answers."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+import tolstack as ts
+from tolstack.analysis import (
+    Spec,
+    ToleranceClass,
+    decision_table,
+    moment_independent,
+    morris_return_difference,
+    sobol_return_difference,
+)
+
+D = ts.Deviation
+
+
+def test_sobol_indices_of_the_linear_return_difference_match_the_analytic_ones():
+    chain = ts.reference_chain()
+    # j = sum_i a_i x_i with a_i the arcmin per µm at the output and normal x_i of
+    # sigma_i = band / 6: S_i = a_i^2 sigma_i^2 / sum_j a_j^2 sigma_j^2, and S_Ti = S_i
+    weights = []
+    for stage, factor in zip(chain.stages, chain.output_factors, strict=True):
+        a = factor * 6.878 / (stage.module * stage.teeth[1]) * 2 * math.tan(math.radians(20))
+        weights += [(a * d.band / 6.0) ** 2 for d in stage.tolerances.values()]
+    analytic = np.array(weights) / sum(weights)
+    table = sobol_return_difference(chain, n=4096, seed=3)
+    assert table.index.tolist() == chain.tolerance_names()
+    for col in ("S1", "ST"):
+        err = np.abs(table[col].to_numpy() - analytic)
+        assert (err <= table[f"{col}_conf"].to_numpy() + 2e-3).all(), (table, analytic)
+    # stage 1 is a tenth of a per cent: not distinguishable from zero at this size
+    assert table.loc["stage2.gear4.thickness", "ST_distinguishable"]
+    again = sobol_return_difference(chain, n=4096, seed=3)
+    pd.testing.assert_frame_equal(table, again)
+
+
+def test_morris_ranks_the_output_stage_first():
+    table = morris_return_difference(ts.reference_chain(), trajectories=32, seed=1)
+    assert table.mu_star.idxmax() == "stage2.gear4.thickness"
+    assert (table.mu_star >= 0).all()
+
+
+def constructed_results(n=4000, failed=()):
+    """A study whose 'dyn.y' output is the stage-2 half-gap in µm exactly."""
+    chain = ts.Chain(
+        [
+            ts.Stage(
+                module=0.5,
+                teeth=(18, 180),
+                thickness=(D(60, 0, "uniform"), D(60, 0, "uniform")),
+                centre_distance=D.symmetric(30, distribution="uniform"),
+            )
+            for _ in range(2)
+        ]
+    )
+    samples = chain.sample(n=n, seed=5, method="random")
+    gaps = chain.half_gaps(samples)
+    samples["stage1.half_gap_m"], samples["stage2.half_gap_m"] = gaps[:, 0], gaps[:, 1]
+    samples["case"] = None
+    samples.index.name = "realization"
+    y = 1e6 * gaps[:, 1]
+    status = np.zeros(n, np.int8)
+    status[list(failed)] = 2
+    y[list(failed)] = np.nan
+    index = pd.MultiIndex.from_arrays(
+        [["dyn"] * n, samples.index], names=["experiment", "realization"]
+    )
+    metrics = pd.DataFrame({"y": y, "status": status}, index=index)
+    return SimpleNamespace(samples=samples, metrics=metrics)
+
+
+def normal_class(name, cost, band):
+    stage = ts.Stage(
+        module=0.5,
+        teeth=(18, 180),
+        thickness=(D(20 + band, 20), D(20 + band, 20)),
+        centre_distance=D.symmetric(band / 2),
+    )
+    return ToleranceClass(name, cost, ts.Chain([stage, stage]))
+
+
+def test_decision_table_on_constructed_results():
+    results = constructed_results()
+    classes = [
+        normal_class("wide", 1.0, 30.0),
+        normal_class("medium", 2.0, 10.0),
+        normal_class("fine", 4.0, 4.0),
+    ]
+    # half-gap b2 = j_t cos(20°) / 2 with j_t = 2 tan(20°) (E1 + E2 + f): normal with
+    # mean tan20 cos20 (2 * (20 + band/2)) and sigma tan20 cos20 sqrt(2 (band/6)^2 + (band/6)^2)
+    limit = 20.0  # exceeded by 90 % of 'wide', 0.16 % of 'medium', none of 'fine'
+    spec = Spec("dyn.y", limit, True, 99.0)
+    table, cheapest = decision_table(results, [spec], classes, seed=2)
+    k = math.sin(math.radians(20))
+    for cls in classes:
+        band = {"wide": 30.0, "medium": 10.0, "fine": 4.0}[cls.name]
+        mean = k * 2 * (20 + band / 2)
+        sigma = k * math.sqrt(3) * band / 6
+        exact = stats.norm.sf(limit, mean, sigma)
+        row = table.loc[(cls.name, spec.label())]
+        assert row.out_of_spec == pytest.approx(exact, abs=0.01 + 0.1 * exact)
+        assert row["mean"] == pytest.approx(mean, rel=0.01)
+        assert row["pass"] == (exact <= 0.01)
+    assert table.loc[("wide", spec.label()), "pass"] == False  # noqa: E712
+    assert cheapest == "medium"
+
+
+def test_failed_realizations_are_left_out_of_indices_and_count_against_a_class():
+    failed = range(0, 1000, 10)
+    results = constructed_results(n=1000, failed=failed)
+    table = moment_independent(results, outputs=["dyn.y"], seed=1)
+    assert (table.left_out == len(failed)).all()
+    assert np.isfinite(table[["delta", "delta_conf", "S1", "pawn_median"]].to_numpy()).all()
+    # the stage-2 inputs drive y, the stage-1 inputs not at all (delta's estimator is
+    # biased upward for an input without influence, so compare the two groups)
+    delta = table.set_index("input").delta
+    assert delta.filter(like="stage2").min() > delta.filter(like="stage1").max()
+    s1 = table.set_index("input").S1
+    assert s1.filter(like="stage2").sum() == pytest.approx(1.0, abs=0.15)
+    # a class sitting on failed realizations only: all its samples count as out of spec
+    everything_failed = constructed_results(n=1000, failed=range(1000))
+    out, cheapest = decision_table(
+        everything_failed,
+        [Spec("dyn.y", 1e9, True, 50.0)],
+        [normal_class("any", 1.0, 10.0)],
+        seed=0,
+    )
+    assert out["out_of_spec"].iloc[0] == 1.0 and cheapest is None
