@@ -39,7 +39,7 @@ from SALib.sample import morris as morris_sample
 from SALib.sample import sobol as sobol_sample
 from scipy.spatial import cKDTree
 
-from tolstack.gears import Chain, Stage
+from tolstack.gears import Chain
 from tolstack.return_difference import evaluate_chain
 from tolstack.summary import wilson_interval
 
@@ -82,7 +82,7 @@ class ToleranceClass:
 
 def parse_analyses(table, chain, experiments, errors) -> dict:
     """Validate ``[analyses]``; mistakes go to ``errors`` with their key paths."""
-    from tolstack.study import _deviation, _table
+    from tolstack.study import _table, with_tolerances
 
     table = _table(table, "analyses", ANALYSES_KEYS, errors)
     seed = errors.integer("analyses.seed", table.get("seed", 0), 0)
@@ -123,30 +123,11 @@ def parse_analyses(table, chain, experiments, errors) -> dict:
         cost = item.get("cost", 1.0)
         if isinstance(cost, bool) or not isinstance(cost, int | float) or cost < 0:
             errors.add(f"{key}.cost", cost, "must be a number >= 0")
-        stages = [
-            dict(thickness=list(s.thickness), centre_distance=s.centre_distance)
-            for s in chain.stages
-        ]
-        for gear, spec in _table(
-            item.get("thickness", {}),
-            f"{key}.thickness",
-            ("gear1", "gear2", "gear3", "gear4"),
-            errors,
-        ).items():
-            g = int(gear[-1]) - 1
-            stages[g // 2]["thickness"][g % 2] = _deviation(
-                spec, f"{key}.thickness.{gear}", stages[g // 2]["thickness"][g % 2], errors
-            )
-        for name, spec in _table(
-            item.get("centre_distance", {}), f"{key}.centre_distance", ("stage1", "stage2"), errors
-        ).items():
-            s = int(name[-1]) - 1
-            stages[s]["centre_distance"] = _deviation(
-                spec, f"{key}.centre_distance.{name}", stages[s]["centre_distance"], errors
-            )
         classes.append(
             ToleranceClass(
-                str(item.get("name", f"class{i + 1}")), float(cost), _with_tolerances(chain, stages)
+                str(item.get("name", f"class{i + 1}")),
+                float(cost),
+                with_tolerances(chain, item, key, errors),
             )
         )
     return {
@@ -157,21 +138,6 @@ def parse_analyses(table, chain, experiments, errors) -> dict:
         "specs": specs,
         "classes": classes,
     }
-
-
-def _with_tolerances(chain, stages) -> Chain:
-    return Chain(
-        [
-            Stage(
-                module=s.module,
-                teeth=s.teeth,
-                pressure_angle=s.pressure_angle,
-                thickness=tuple(new["thickness"]),
-                centre_distance=new["centre_distance"],
-            )
-            for s, new in zip(chain.stages, stages, strict=True)
-        ]
-    )
 
 
 def _problem(chain: Chain) -> dict:

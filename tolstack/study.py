@@ -300,26 +300,27 @@ def _deviation(table, key, base: Deviation, errors) -> Deviation:
         return base
 
 
-def _inputs(table, train, errors):
-    table = _table(table, "inputs", ("thickness", "centre_distance", *ELEMENTS), errors)
-    chain = reference_chain()
+def with_tolerances(chain: Chain, table: dict, key: str, errors) -> Chain:
+    """``chain`` with the deviations of ``table``'s ``thickness.gearK`` and
+    ``centre_distance.stageK`` tables put over its own (missing keys keep the chain's
+    values); mistakes go to ``errors`` under ``key``."""
     stages = [
         dict(thickness=list(s.thickness), centre_distance=s.centre_distance) for s in chain.stages
     ]
     for gear, spec in _table(
-        table.get("thickness", {}), "inputs.thickness", _GEARS, errors
+        table.get("thickness", {}), f"{key}.thickness", _GEARS, errors
     ).items():
         g = _GEARS.index(gear)
-        stage = stages[g // 2]
-        key = f"inputs.thickness.{gear}"
-        stage["thickness"][g % 2] = _deviation(spec, key, stage["thickness"][g % 2], errors)
+        thickness = stages[g // 2]["thickness"]
+        thickness[g % 2] = _deviation(spec, f"{key}.thickness.{gear}", thickness[g % 2], errors)
     for name, spec in _table(
-        table.get("centre_distance", {}), "inputs.centre_distance", _STAGES, errors
+        table.get("centre_distance", {}), f"{key}.centre_distance", _STAGES, errors
     ).items():
         stage = stages[_STAGES.index(name)]
-        key = f"inputs.centre_distance.{name}"
-        stage["centre_distance"] = _deviation(spec, key, stage["centre_distance"], errors)
-    chain = Chain(
+        stage["centre_distance"] = _deviation(
+            spec, f"{key}.centre_distance.{name}", stage["centre_distance"], errors
+        )
+    return Chain(
         [
             Stage(
                 module=s.module,
@@ -331,6 +332,11 @@ def _inputs(table, train, errors):
             for s, new in zip(chain.stages, stages, strict=True)
         ]
     )
+
+
+def _inputs(table, train, errors):
+    table = _table(table, "inputs", ("thickness", "centre_distance", *ELEMENTS), errors)
+    chain = with_tolerances(reference_chain(), table, "inputs", errors)
     parameters = {}
     for name in ELEMENTS:
         for element, spec in _table(
