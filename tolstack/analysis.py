@@ -256,12 +256,7 @@ def moment_independent(results, outputs=None, seed: int = 0) -> pd.DataFrame:
             "bounds": [[x[:, i].min(), x[:, i].max()] for i in varying],
         }
         try:
-            with warnings.catch_warnings():  # SALib's notes on merged bins
-                warnings.filterwarnings("ignore", message=r".*(Bin Merge|Potential Bias) Notice")
-                d = salib_delta.analyze(
-                    problem, x[:, varying], y[usable], seed=seed, num_resamples=DELTA_RESAMPLES
-                )
-                p = salib_pawn.analyze(problem, x[:, varying], y[usable], S=10, seed=seed)
+            d, p = _delta_and_pawn(problem, x[:, varying], y[usable], seed)
         except (np.linalg.LinAlgError, ValueError) as exc:  # a degenerate output density
             skipped[output] = str(exc).splitlines()[0]
             continue
@@ -283,6 +278,17 @@ def moment_independent(results, outputs=None, seed: int = 0) -> pd.DataFrame:
         table["distinguishable"] = _distinguishable(table.delta, table.delta_conf)
     table.attrs["skipped"] = skipped
     return table
+
+
+def _delta_and_pawn(problem, x, y, seed):
+    """SALib's delta and PAWN; the notices SALib's delta prints on binning (it resets
+    the warning filters itself) are recorded and dropped, and its warning format put back."""
+    formatting = warnings.formatwarning
+    with warnings.catch_warnings(record=True):
+        d = salib_delta.analyze(problem, x, y, seed=seed, num_resamples=DELTA_RESAMPLES)
+        p = salib_pawn.analyze(problem, x, y, S=10, seed=seed)
+    warnings.formatwarning = formatting
+    return d, p
 
 
 def decision_table(results, specs, classes, seed: int = 0, confidence: float = 0.95):

@@ -135,7 +135,7 @@ def contribution_bars(shares, path=None) -> plt.Figure:
 
 
 def index_bars(table, value: str, conf: str, title: str, path=None) -> plt.Figure:
-    """Sensitivity indices with their confidence intervals; hatched where the interval
+    """Sensitivity indices with their confidence intervals; grey where the interval
     contains zero (not distinguishable from zero). ``table`` is indexed by input."""
     t = table.sort_values(value)
     fig, ax = plt.subplots(figsize=(7, 0.4 * len(t) + 1.2))
@@ -145,7 +145,6 @@ def index_bars(table, value: str, conf: str, title: str, path=None) -> plt.Figur
         t[value],
         xerr=t[conf],
         color=np.where(clear, "C0", "0.8"),
-        hatch=None,
         capsize=3,
         error_kw={"lw": 1},
     )
