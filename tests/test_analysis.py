@@ -133,3 +133,41 @@ def test_failed_realizations_are_left_out_of_indices_and_count_against_a_class()
         seed=0,
     )
     assert out["out_of_spec"].iloc[0] == 1.0 and cheapest is None
+
+
+def test_sobol_indices_of_any_output_from_a_saltelli_study(tmp_path):
+    from tests.test_study import TINY
+    from tolstack.analysis import sobol_outputs
+    from tolstack.study import load_study
+
+    path = tmp_path / "saltelli.toml"
+    path.write_text(
+        TINY.format(chunk=8, duration=0.02).replace(
+            'method = "lhs"\nn = 12', 'method = "saltelli"\nn = 2048'
+        )
+    )
+    study = load_study(path)
+    samples = study.samples()
+    d = len(study.chain.tolerance_names()) + len(study.parameters)
+    assert len(samples) == study.realizations == 2048 * (d + 2)
+    # an output linear in two inputs: y = 2 E_gear1 + E_gear4 (µm), both normal with
+    # sigma = band / 6, the rest without influence
+    e1, e4 = samples["stage1.gear1.thickness_um"], samples["stage2.gear4.thickness_um"]
+    s1 = (2 * 20 / 6) ** 2  # gear 1 band 20 µm
+    s4 = study.chain.stages[1].thickness[1].band ** 2 / 12  # gear 4 made uniform in TINY
+    index = pd.MultiIndex.from_arrays(
+        [["dyn"] * len(samples), samples.index], names=["experiment", "realization"]
+    )
+    metrics = pd.DataFrame({"y": (2 * e1 + e4).to_numpy(), "status": 0}, index=index)
+    results = SimpleNamespace(samples=samples, metrics=metrics)
+    table = sobol_outputs(results, ["dyn.y"], seed=4).set_index("input")
+    expected = {
+        "stage1.gear1.thickness_um": s1 / (s1 + s4),
+        "stage2.gear4.thickness_um": s4 / (s1 + s4),
+    }
+    for name, value in expected.items():
+        for col in ("S1", "ST"):
+            assert abs(table.loc[name, col] - value) <= table.loc[name, f"{col}_conf"] + 0.01
+    assert table.drop(index=list(expected)).ST.abs().max() < 0.02
+    metrics.iloc[5, 1] = 2  # one failed realization: the output is skipped, not analysed
+    assert sobol_outputs(results, ["dyn.y"]).attrs["skipped"]["dyn.y"].startswith("1 failed")

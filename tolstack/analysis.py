@@ -18,10 +18,11 @@ The ``[analyses]`` table of a study file::
     upper = 45
     lower = 25
 
-Policy for failed realizations (status other than ok): they are left out of every
-sensitivity index of that experiment's outputs, and the number left out is reported
-with the index; no NaN ever reaches SALib. In the decision table a failed realization
-counts as out of spec.
+Policy for failed realizations (status other than ok): they are left out of the delta
+and PAWN indices of that experiment's outputs, and the number left out is reported with
+the index; an output with a failed realization gets no Sobol indices from a Saltelli
+design (a missing row breaks it) and is named as skipped; no NaN ever reaches SALib. In
+the decision table a failed realization counts as out of spec.
 """
 
 from __future__ import annotations
@@ -228,6 +229,40 @@ def output_values(results, output: str, sampled: pd.Index) -> tuple[np.ndarray, 
     experiment, metric = output.split(".", 1)
     table = results.metrics.xs(experiment, level="experiment").loc[sampled]
     return table[metric].to_numpy(), (table["status"] == 0).to_numpy()
+
+
+def sobol_outputs(results, outputs=None, seed: int = 0) -> pd.DataFrame:
+    """First and total order Sobol indices of every output of a study sampled with
+    ``method = "saltelli"`` (its realizations after the cases are SALib's design, in
+    order). An output with a failed realization is not analysed, since leaving a row
+    out breaks the design: it is named in ``attrs["skipped"]``. One row per
+    (output, input)."""
+    samples = results.samples[results.samples["case"].isna()]
+    inputs = input_columns(samples)
+    problem = {"num_vars": len(inputs), "names": inputs, "bounds": [[0.0, 1.0]] * len(inputs)}
+    rows, skipped = [], {}
+    for output in outputs or study_outputs(results):
+        y, usable = output_values(results, output, samples.index)
+        usable = usable & np.isfinite(y)
+        if not usable.all():
+            skipped[output] = f"{int((~usable).sum())} failed realizations break the design"
+            continue
+        if np.ptp(y) == 0.0:
+            continue
+        result = salib_sobol.analyze(problem, y, calc_second_order=False, seed=seed)
+        for j, name in enumerate(inputs):
+            rows.append(
+                {
+                    "output": output,
+                    "input": name,
+                    **{k: result[k][j] for k in ("S1", "S1_conf", "ST", "ST_conf")},
+                }
+            )
+    table = pd.DataFrame(rows)
+    if len(table):
+        table["ST_distinguishable"] = _distinguishable(table.ST, table.ST_conf)
+    table.attrs["skipped"] = skipped
+    return table
 
 
 def moment_independent(results, outputs=None, seed: int = 0) -> pd.DataFrame:

@@ -171,6 +171,22 @@ def _sensitivity(doc, out, res, study, sampled):
     doc.table(morris)
     if len(sampled) < 20:
         return
+    if study.method == "saltelli":
+        sobol = analysis.sobol_outputs(res, study.analyses.get("outputs"), seed)
+        _save_table(out, "sobol_outputs", sobol.set_index(["output", "input"]))
+        doc.text("Sobol indices of every output from the study's Saltelli design:")
+        for output, why in sobol.attrs["skipped"].items():
+            doc.text(f"{output}: no Sobol indices ({why}).")
+        for output, part in sobol.groupby("output", sort=False):
+            name = f"sobol_{output.replace('.', '_')}.png"
+            plots.index_bars(
+                part.set_index("input"),
+                "ST",
+                "ST_conf",
+                f"{output}: Sobol ST",
+                out / "figures" / name,
+            )
+            doc.figure(name, f"Sobol total-order indices of {output}")
     indices = analysis.moment_independent(res, study.analyses.get("outputs"), seed)
     _save_table(out, "delta_pawn", indices.set_index(["output", "input"]))
     doc.text(

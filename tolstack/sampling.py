@@ -7,6 +7,7 @@ One seed gives the same numbers on any machine: every plan draws from
 from __future__ import annotations
 
 import numpy as np
+from SALib.sample import sobol as salib_sobol
 from scipy.stats import qmc
 
 from tolstack import validation as check
@@ -45,4 +46,29 @@ def unit_sample(n: int, d: int, seed: int, method: str = "lhs") -> np.ndarray:
         u = qmc.LatinHypercube(d, rng=rng).random(n)
     else:
         u = qmc.Sobol(d, scramble=True, rng=rng).random(n)
+    return np.clip(u, _EDGE, 1.0 - _EDGE)
+
+
+def saltelli_sample(n: int, d: int, seed: int) -> np.ndarray:
+    """Saltelli's design for first and total order Sobol indices (SALib
+    ``sample.sobol``, scrambled, no second order) in the open unit cube.
+
+    Parameters
+    ----------
+    n : int
+        Base sample size, a power of two.
+    d : int
+        Number of inputs.
+    seed : int
+
+    Returns
+    -------
+    ndarray, shape (n (d + 2), d)
+        In SALib's row order, which ``SALib.analyze.sobol`` expects of the outputs.
+    """
+    n = check.integer_at_least("n", n, 2)
+    if n & (n - 1):
+        raise ValueError(f"`n` = {n}: must be a power of two for a Saltelli design.")
+    problem = {"num_vars": d, "names": [f"x{i}" for i in range(d)], "bounds": [[0.0, 1.0]] * d}
+    u = salib_sobol.sample(problem, n, calc_second_order=False, seed=seed)
     return np.clip(u, _EDGE, 1.0 - _EDGE)

@@ -25,7 +25,7 @@ mistake at once, each with the file, the key path, the value and the rule.
     type = "torque_pulse"               # torque_pulse | speed_startup | custom
     duration = 15.0
     [sampling]
-    method = "lhs"                      # random | lhs | sobol | cases (cases only)
+    method = "lhs"                      # random | lhs | sobol | saltelli | cases (only)
     n = 256
     seed = 1
     [[sampling.cases]]                  # fixed realizations run before the sampled ones
@@ -54,7 +54,7 @@ from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
 from tolstack.gears import Chain, Stage
 from tolstack.reference import reference_chain
 from tolstack.return_difference import evaluate_chain
-from tolstack.sampling import METHODS, unit_sample
+from tolstack.sampling import METHODS, saltelli_sample, unit_sample
 from tolstack.simulate import CHANNELS, GAP_POSITIONS
 from tolstack.tolerance import Deviation
 from tolstack.train import DriveTrain, reference_drive
@@ -134,7 +134,9 @@ class Study:
     @property
     def realizations(self) -> int:
         """Cases first, then the sampled realizations."""
-        return len(self.cases) + (0 if self.method == "cases" else self.n)
+        d = len(self.chain.tolerance_names()) + len(self.parameters)
+        sampled = {"cases": 0, "saltelli": self.n * (d + 2)}.get(self.method, self.n)
+        return len(self.cases) + sampled
 
     def samples(self) -> pd.DataFrame:
         """Every realization's inputs, drawn once from the seed: each tolerance
@@ -150,7 +152,12 @@ class Study:
         }
         physical = {k: np.zeros(len(self.cases)) for k in self.parameters}
         if self.method != "cases":
-            u = unit_sample(self.n, len(names) + len(self.parameters), self.seed, self.method)
+            d = len(names) + len(self.parameters)
+            u = (
+                saltelli_sample(self.n, d, self.seed)
+                if self.method == "saltelli"
+                else unit_sample(self.n, d, self.seed, self.method)
+            )
             for i, (n, d) in enumerate(zip(names, self.chain.deviations(), strict=True)):
                 deviations[n] = np.r_[deviations[n], d.quantile(u[:, i])]
             for i, (k, d) in enumerate(self.parameters.items()):
@@ -403,8 +410,9 @@ def _experiments(items, errors) -> list[ExperimentSpec]:
 def _sampling(table, errors) -> dict:
     table = _table(table, "sampling", ("method", "n", "seed", "cases"), errors)
     method = table.get("method", "lhs")
-    if method not in (*METHODS, "cases"):
-        errors.add("sampling.method", method, f"must be one of {', '.join((*METHODS, 'cases'))}")
+    plans = (*METHODS, "saltelli", "cases")
+    if method not in plans:
+        errors.add("sampling.method", method, f"must be one of {', '.join(plans)}")
     seed = errors.integer("sampling.seed", table.get("seed", 0), 0)
     cases = []
     items = table.get("cases", [])
@@ -425,4 +433,11 @@ def _sampling(table, errors) -> dict:
             }
         )
     n = 0 if method == "cases" else errors.integer("sampling.n", table.get("n", 256), 2)
+    if method == "saltelli" and n & (n - 1):
+        errors.add(
+            "sampling.n",
+            n,
+            "must be a power of two for method 'saltelli' "
+            "(the base sample; the study runs n (d + 2) realizations)",
+        )
     return {"method": method, "n": n, "seed": seed, "cases": tuple(cases)}
