@@ -78,6 +78,6 @@ def test_report_figures_and_links(tmp_path):
         assert image.shape[0] > 100 and image.shape[1] > 100
         assert image.std() > 5.0, figure.name  # not a blank canvas
     assert "The cheapest class that meets every spec is 'as drawn'." in markdown
-    for table in ("decision", "sobol_return_difference", "delta_pawn", "inputs"):
+    for table in ("decision", "sobol_return_difference", "delta_outputs", "inputs"):
         for ext in ("csv", "md", "html"):
             assert (out / "tables" / f"{table}.{ext}").stat().st_size > 0

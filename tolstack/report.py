@@ -171,41 +171,49 @@ def _sensitivity(doc, out, res, study, sampled):
     doc.table(morris)
     if len(sampled) < 20:
         return
+    outputs = study.analyses.get("outputs")
     if study.method == "saltelli":
-        sobol = analysis.sobol_outputs(res, study.analyses.get("outputs"), seed)
-        _save_table(out, "sobol_outputs", sobol.set_index(["output", "input"]))
         doc.text("Sobol indices of every output from the study's Saltelli design:")
-        for output, why in sobol.attrs["skipped"].items():
-            doc.text(f"{output}: no Sobol indices ({why}).")
-        for output, part in sobol.groupby("output", sort=False):
-            name = f"sobol_{output.replace('.', '_')}.png"
-            plots.index_bars(
-                part.set_index("input"),
-                "ST",
-                "ST_conf",
-                f"{output}: Sobol ST",
-                out / "figures" / name,
-            )
-            doc.figure(name, f"Sobol total-order indices of {output}")
-    indices = analysis.moment_independent(res, study.analyses.get("outputs"), seed)
-    _save_table(out, "delta_pawn", indices.set_index(["output", "input"]))
+        _per_output(
+            doc,
+            out,
+            analysis.sobol_outputs(res, outputs, seed),
+            "sobol",
+            "ST",
+            "Sobol total-order index",
+        )
     doc.text(
         "Moment-independent delta and PAWN on the study's sample (no extra runs); "
         "failed realizations are left out and counted in 'left_out'."
     )
+    _per_output(
+        doc,
+        out,
+        analysis.moment_independent(res, outputs, seed),
+        "delta",
+        "delta",
+        "Borgonovo delta",
+    )
+
+
+def _per_output(doc, out, indices, kind, value, label):
+    """Save an (output, input) table of indices, name the skipped outputs and chart each
+    output's ``value`` with its ``<value>_conf`` interval."""
+    table = indices.set_index(["output", "input"]) if len(indices) else indices
+    _save_table(out, f"{kind}_outputs", table)
     for output, why in indices.attrs["skipped"].items():
         doc.text(f"{output}: not analysed ({why}).")
-    for output, part in indices.groupby("output", sort=False):
-        name = f"delta_{output.replace('.', '_')}.png"
+    for output, part in indices.groupby("output", sort=False) if len(indices) else ():
+        name = f"{kind}_{output.replace('.', '_')}.png"
         plots.index_bars(
             part.set_index("input"),
-            "delta",
-            "delta_conf",
-            f"{output}: delta",
+            value,
+            f"{value}_conf",
+            f"{output}: {label}",
             out / "figures" / name,
         )
-        doc.figure(name, f"Borgonovo delta of {output}")
-    doc.table(indices.set_index(["output", "input"]))
+        doc.figure(name, f"{label} of {output}")
+    doc.table(table)
 
 
 def _case(res, study, tolerances):
