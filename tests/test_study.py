@@ -132,8 +132,16 @@ def test_results_round_trip_through_open_results(tmp_path):
     )
     table = res.table("pulse")
     assert len(table) == 12 and "dte_peak2" in table and "stage2.half_gap_m" in table
-    # the sampled mesh stiffness reached the dynamics: it changes the peak mesh force
-    assert table["force_peak2"].nunique() > 1 or table["dte_rms2"].nunique() > 1
+    # the sampled mesh stiffness is the per-realization row the dynamics ran with
+    study = load_study(path)
+    nominal = study.train.mesh_stiffness_double[1]
+    percent = res.samples["mesh_stiffness_double.stage2_percent"].to_numpy()
+    assert np.ptp(percent) > 10 and percent.min() >= -10 and percent.max() <= 10
+    np.testing.assert_allclose(
+        study.train_for(res.samples).mesh_stiffness_double[:, 1],
+        nominal * (1 + percent / 100),
+        rtol=1e-15,
+    )
 
 
 def test_a_changed_study_file_is_not_mixed_into_old_results(tmp_path):

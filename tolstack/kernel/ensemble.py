@@ -2,7 +2,7 @@
 
 Equations (paper eqs. 1-8 with the motor and load equations of MODEL.md §2), with
 ``delta_1 = rb1 theta1 - rb2 theta2 - y1 + y2``, ``delta_2 = rb3 theta3 - rb4 theta4 - y3 + y4``
-and mesh forces ``F_1, F_2`` from :func:`tolstack.kernel.mesh.force`::
+and mesh forces ``F_1, F_2`` from the force laws of :mod:`tolstack.kernel.mesh`::
 
     m1 y1'' = -ky1 y1 - cy1 y1' + F1          J1 th1'' =  k1 (th0 - th1) + c1 (..) - rb1 F1 - Tf1
     m2 y2'' = -ky2 y2 - cy2 y2' - F1          J2 th2'' = -k2 (th2 - th3) - c2 (..) + rb2 F1 - Tf2
