@@ -43,7 +43,6 @@ CH_YDOT = 16  # y1'..y4' at 16..19
 CH_DELTA1, CH_DELTA2 = 20, 21
 CH_FORCE1, CH_FORCE2 = 22, 23
 CH_CONTACT1, CH_CONTACT2 = 24, 25
-NCHANNEL = 26
 
 # running metrics per realization
 DTE_PEAK1, DTE_PEAK2, DTE_RMS1, DTE_RMS2 = 0, 1, 2, 3
