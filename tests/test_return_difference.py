@@ -44,6 +44,10 @@ def test_stage_a_against_hand_calculation(stage_a):
     assert rd.worst_case == pytest.approx(k * 2 * (75.0 + 12.5 + 17.5 + 15.0) * TAN20, rel=1e-12)
     assert rd.mean == pytest.approx(4.17232, abs=1e-5)
     assert rd.backlash.mean == pytest.approx(2 * 75.0 * TAN20, rel=1e-12)  # j_t 54.596 µm
+    # on the 18-tooth driving shaft the same j_t is 90/18 = 5 times the angle
+    driving = rd.table().loc["return difference, driving shaft [arcmin]"]
+    assert driving["mean"] == pytest.approx(6.878 / 18 * 2 * 75.0 * TAN20, rel=1e-12)
+    assert driving["worst_max"] == pytest.approx(5 * rd.worst_case, rel=1e-12)
 
 
 def test_stage_b_against_hand_calculation(stage_b):
@@ -94,6 +98,11 @@ def test_chain_carries_stage_one_through_the_later_ratio(stage_a, stage_b):
     rss = math.hypot(ra.angle.rss / 3.0, rb.angle.rss)
     assert rd.probable_max == pytest.approx(ra.mean / 3.0 + rb.mean + rss, rel=1e-12)
     assert rd.worst_case == pytest.approx(ra.worst_case / 3.0 + rb.worst_case, rel=1e-12)
+    table = rd.table()
+    stage1 = table.loc["return difference, stage 1 at the output shaft [arcmin]"]
+    assert stage1["probable_max"] == pytest.approx(ra.probable_max / 3.0, rel=1e-12)
+    stage2 = table.loc["return difference, stage 2 at the output shaft [arcmin]"]
+    assert stage2["mean"] == pytest.approx(rb.mean, rel=1e-12)
     assert list(rd.contributions.index)[:3] == [
         "stage1.gear1.thickness",
         "stage1.gear2.thickness",

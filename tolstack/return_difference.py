@@ -80,12 +80,16 @@ class ReturnDifference:
     pressure_angle : float or None  [deg]
     contributions : pandas.Series  [%]
         Each tolerance's share of the variance of ``angle`` (each band read as ±3σ).
+    shafts : dict of str to Spread  [arcmin]
+        The same lost motion seen elsewhere: a stage's on its driving shaft (``angle``
+        times the ratio), a chain's stages each on the output shaft.
     """
 
     angle: Spread
     backlash: Spread | None
     pressure_angle: float | None
     contributions: pd.Series
+    shafts: dict
 
     @property
     def mean(self) -> float:
@@ -108,11 +112,13 @@ class ReturnDifference:
         return self.angle.worst_max
 
     def table(self) -> pd.DataFrame:
-        """One row a quantity (angle, and for a stage the backlash along the pitch
-        circle, the normal and the line of action), columns mean, probable_min/max,
-        worst_min/max. For spur gears normal and line-of-action backlash coincide:
-        ``j_n = j_t cos(alpha)``."""
+        """One row a quantity (the angle, the angles of :attr:`shafts`, and for a stage
+        the backlash along the pitch circle, the normal and the line of action), columns
+        mean, probable_min/max, worst_min/max. For spur gears normal and line-of-action
+        backlash coincide: ``j_n = j_t cos(alpha)``."""
         rows = {"return difference [arcmin]": self.angle.row()}
+        for where, spread in self.shafts.items():
+            rows[f"return difference, {where} [arcmin]"] = spread.row()
         if self.backlash is not None:
             c = math.cos(math.radians(self.pressure_angle))
             rows["circumferential backlash j_t [µm]"] = self.backlash.row()
@@ -167,11 +173,13 @@ def return_difference(stage, constant: float = PAPER_CONSTANT) -> ReturnDifferen
     backlash = _combine(means.values(), limits.values(), 1.0)
     total = sum(x * x for x in limits.values())
     share = {k: 100.0 * v * v / total if total else 0.0 for k, v in limits.items()}
+    angle = backlash.scaled(_arcmin_per_um(stage, constant))
     return ReturnDifference(
-        angle=backlash.scaled(_arcmin_per_um(stage, constant)),
+        angle=angle,
         backlash=backlash,
         pressure_angle=stage.pressure_angle,
         contributions=pd.Series(share, name="variance share [%]"),
+        shafts={"driving shaft": angle.scaled(stage.ratio)},
     )
 
 
@@ -182,12 +190,13 @@ def chain_return_difference(chain, constant: float = PAPER_CONSTANT) -> ReturnDi
     means then add, limits add by RSS (probable) and linearly (worst case).
     """
     constant = _check_constant(constant)
-    means, limits = [], []
-    for stage, factor in zip(chain.stages, chain.output_factors, strict=True):
+    means, limits, shafts = [], [], {}
+    for k, (stage, factor) in enumerate(zip(chain.stages, chain.output_factors, strict=True)):
         m, lim = _stage_terms(stage)
         scale = factor * _arcmin_per_um(stage, constant)
         means += [scale * v for v in m.values()]
         limits += [scale * v for v in lim.values()]
+        shafts[f"stage {k + 1} at the output shaft"] = _combine(m.values(), lim.values(), scale)
     total = sum(x * x for x in limits)
     share = {
         k: 100.0 * v * v / total if total else 0.0
@@ -198,6 +207,7 @@ def chain_return_difference(chain, constant: float = PAPER_CONSTANT) -> ReturnDi
         backlash=None,
         pressure_angle=None,
         contributions=pd.Series(share, name="variance share [%]"),
+        shafts=shafts,
     )
 
 
