@@ -366,3 +366,27 @@ def test_per_realization_parameters():
     assert not np.array_equal(ds.y4.values[0], ds.y4.values[1])
     with pytest.raises(ValueError, match="3 per-realization rows but `backlash` has 2"):
         ts.simulate(train.replace(mass=np.ones((3, 4))), exp, np.zeros((2, 2)))
+
+
+def test_given_mesh_damping_replaces_the_ratio():
+    train = ts.reference_drive()
+    c_t = train.parameters(1)[0, L.CT1 : L.CT2 + 1]
+    # from MODEL.md: c_t = 2 zeta sqrt(k_mean m_e), m_e = 1 / (rb1^2/J1 + rb2^2/J2)
+    ks, kd = train.mesh_stiffness_single[0], train.mesh_stiffness_double[0]
+    k_mean = ks + (train.contact_ratio[0] - 1) * (kd - ks)
+    rb, J = train.base_radius, train.inertia
+    m_e = 1 / (rb[0] ** 2 / J[1] + rb[1] ** 2 / J[2])
+    assert c_t[0] == pytest.approx(2 * 0.05 * math.sqrt(k_mean * m_e), rel=1e-12)
+    exp = ts.TorquePulse(duration=0.01, output_dt=1e-4, off=(0.005, 0.006))
+    gaps = np.full((1, 2), GAP)
+    by_ratio = ts.simulate(train, exp, gaps, gap_position="drive", channels=["delta2"])
+    given = ts.simulate(
+        train.replace(mesh_damping=c_t, mesh_damping_ratio=np.zeros(2)),
+        exp,
+        gaps,
+        gap_position="drive",
+        channels=["delta2"],
+    )
+    np.testing.assert_array_equal(by_ratio.delta2.values, given.delta2.values)
+    with pytest.raises(ValueError, match="`mesh_damping` = -1.0: every element must be"):
+        train.replace(mesh_damping=[-1.0, 0.0])

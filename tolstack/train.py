@@ -76,6 +76,8 @@ class DriveTrain:
         Transverse contact ratio; the double-contact share is ``contact_ratio - 1``.
     mesh_damping_ratio : (2,)
         ``zeta`` of ``c_t = 2 zeta sqrt(k_mean m_e)``, ``m_e = 1/(rb_p^2/J_p + rb_w^2/J_w)``.
+    mesh_damping : (2,) or None  [N s/m]
+        ``c_t`` itself; when given, ``mesh_damping_ratio`` is not used.
     pinion_teeth : (2,)
         Teeth of gear 1 and gear 3, whose angle sets the mesh phase ``z theta``.
     viscous_friction, coulomb_friction : (6,)  [N m s/rad], [N m]
@@ -107,6 +109,7 @@ class DriveTrain:
     mesh_stiffness_model: str = "rectangular"
     fourier_harmonics: int = 20
     backlash_model: str = "dead_zone"
+    mesh_damping: np.ndarray | None = None
 
     def __post_init__(self):
         for name, (k, rule, _) in _VECTOR_FIELDS.items():
@@ -116,6 +119,18 @@ class DriveTrain:
                     f"`{name}` = array of shape {value.shape}: must have shape ({k},) or (n, {k})."
                 )
             object.__setattr__(self, name, check.array(name, value, value.shape, rule))
+        if self.mesh_damping is not None:
+            value = np.asarray(self.mesh_damping, dtype=float)
+            if value.ndim not in (1, 2) or value.shape[-1] != 2:
+                raise ValueError(
+                    f"`mesh_damping` = array of shape {value.shape}: "
+                    "must have shape (2,) or (n, 2)."
+                )
+            object.__setattr__(
+                self,
+                "mesh_damping",
+                check.array("mesh_damping", value, value.shape, "non_negative"),
+            )
         if np.any(self.contact_ratio < 1.0) or np.any(self.contact_ratio >= 2.0):
             raise ValueError(
                 f"`contact_ratio` = {self.contact_ratio.tolist()}: must lie in [1, 2) "
@@ -142,7 +157,8 @@ class DriveTrain:
     @property
     def realizations(self) -> int | None:
         """Number of per-realization rows, or None when every field is one value."""
-        rows = {getattr(self, f).shape[0] for f in _VECTOR_FIELDS if getattr(self, f).ndim == 2}
+        fields = [getattr(self, f) for f in _VECTOR_FIELDS] + [self.mesh_damping]
+        rows = {v.shape[0] for v in fields if v is not None and v.ndim == 2}
         if len(rows) > 1:
             raise ValueError(f"per-realization fields have different numbers of rows: {rows}.")
         return rows.pop() if rows else None
@@ -150,8 +166,8 @@ class DriveTrain:
     def parameters(self, n: int) -> np.ndarray:
         """Kernel parameter rows, shape (n, NPARAM), SI units; half-gaps left at 0.
 
-        Mesh damping follows MODEL.md §2 from the mean mesh stiffness and the
-        equivalent mass of each pair.
+        Mesh damping is ``mesh_damping`` when given, else MODEL.md §2's from the
+        mean mesh stiffness and the equivalent mass of each pair.
         """
         p = np.zeros((n, L.NPARAM))
         for name, (k, _, first) in _VECTOR_FIELDS.items():
@@ -166,6 +182,8 @@ class DriveTrain:
             k_mean = p[:, L.KS1 + s] + p[:, L.SHARE1 + s] * (p[:, L.KD1 + s] - p[:, L.KS1 + s])
             m_e = 1.0 / (p[:, rp] ** 2 / p[:, jp] + p[:, rw] ** 2 / p[:, jw])
             p[:, L.CT1 + s] = 2.0 * zeta[:, s] * np.sqrt(k_mean * m_e)
+        if self.mesh_damping is not None:
+            p[:, L.CT1 : L.CT2 + 1] = np.broadcast_to(self.mesh_damping, (n, 2))
         return p
 
     def _rows(self) -> np.ndarray:
