@@ -194,3 +194,19 @@ def test_dask_local_cluster_gives_the_local_results_bit_for_bit(tmp_path):
         open_results(tmp_path / "local").traces["pulse"].theta5.values,
         open_results(tmp_path / "dask").traces["pulse"].theta5.values,
     )
+
+
+def test_sampled_gap_position_is_where_the_teeth_start(tmp_path):
+    path = write(tmp_path)
+    path.write_text(path.read_text().replace('gap_position = "drive"', 'gap_position = "sampled"'))
+    out = tmp_path / "out"
+    run(path, out)
+    res = open_results(out)
+    fraction = res.samples["stage2.gap_position_fraction"]
+    assert fraction.between(-1, 1).all() and fraction.std() > 0.3
+    start = res.traces["pulse"].delta2.isel(time=0).to_series()
+    expected = (fraction * res.samples["stage2.half_gap_m"]).loc[start.index]
+    np.testing.assert_allclose(start.to_numpy(), expected.to_numpy(), rtol=1e-12, atol=1e-20)
+    from tolstack.analysis import input_columns
+
+    assert "stage1.gap_position_fraction" in input_columns(res.samples)

@@ -205,10 +205,9 @@ def morris_return_difference(chain: Chain, trajectories: int = 64, seed: int = 0
 
 def input_columns(samples: pd.DataFrame) -> list[str]:
     """The sampled inputs among a study's sample columns: tooth thicknesses and centre
-    distances [µm] and physical parameters [% of nominal]."""
-    return [
-        c for c in samples.columns if c.endswith(("thickness_um", "centre_distance_um", "_percent"))
-    ]
+    distances [µm], physical parameters [% of nominal] and initial gap positions."""
+    suffixes = ("thickness_um", "centre_distance_um", "_percent", "gap_position_fraction")
+    return [c for c in samples.columns if c.endswith(suffixes)]
 
 
 def study_outputs(results) -> list[str]:

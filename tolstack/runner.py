@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from tolstack import response
 from tolstack.simulate import simulate
-from tolstack.study import Study, StudyError
+from tolstack.study import GAP_POSITION_COLUMNS, Study, StudyError
 
 PACKAGES = ("tolstack", "numpy", "scipy", "numba", "pandas", "xarray", "pyarrow", "SALib")
 GAP_COLUMNS = ["stage1.half_gap_m", "stage2.half_gap_m"]
@@ -74,7 +74,11 @@ def compute_chunk(study: Study, samples: pd.DataFrame, name: str, dt: float):
         study.train_for(samples),
         spec.experiment,
         samples[GAP_COLUMNS].to_numpy(),
-        gap_position=spec.gap_position,
+        gap_position=(
+            samples[list(GAP_POSITION_COLUMNS)].to_numpy()
+            if spec.gap_position == "sampled"
+            else spec.gap_position
+        ),
         dt=dt,
         channels=sorted(channels),
     )

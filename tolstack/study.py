@@ -24,6 +24,7 @@ mistake at once, each with the file, the key path, the value and the rule.
     name = "pulse"
     type = "torque_pulse"               # torque_pulse | speed_startup | custom
     duration = 15.0
+    gap_position = "drive"              # centred | drive | back | a number | sampled
     [sampling]
     method = "lhs"                      # random | lhs | sobol | saltelli | cases (only)
     n = 256
@@ -83,6 +84,7 @@ EXPERIMENT_TYPES = {
     "custom": Experiment,
 }
 CASE_TOLERANCES = ("centre", "zero")
+GAP_POSITION_COLUMNS = ("stage1.gap_position_fraction", "stage2.gap_position_fraction")
 _TOP = (
     "name",
     "description",
@@ -132,9 +134,24 @@ class Study:
     analyses: dict = field(default_factory=dict)
 
     @property
+    def samples_gap_position(self) -> bool:
+        """Whether an experiment starts the teeth at a sampled place in the gaps."""
+        return any(
+            isinstance(s.gap_position, str) and s.gap_position == "sampled"
+            for s in self.experiments
+        )
+
+    @property
+    def dimensions(self) -> int:
+        """Number of sampled inputs: tolerances, physical parameters, gap positions."""
+        return (
+            len(self.chain.tolerance_names()) + len(self.parameters) + 2 * self.samples_gap_position
+        )
+
+    @property
     def realizations(self) -> int:
         """Cases first, then the sampled realizations."""
-        d = len(self.chain.tolerance_names()) + len(self.parameters)
+        d = self.dimensions
         sampled = {"cases": 0, "saltelli": self.n * (d + 2)}.get(self.method, self.n)
         return len(self.cases) + sampled
 
@@ -142,17 +159,20 @@ class Study:
         """Every realization's inputs, drawn once from the seed: each tolerance
         ``<name>_um``, each physical parameter ``<field>.<element>_percent``, the
         return differences (:func:`~tolstack.return_difference.evaluate_chain`), the
-        line-of-action half-gaps ``stageK.half_gap_m`` and ``case`` (the case's name,
-        None for a sampled realization). Cases come first: tolerances at their band
-        centres (``"centre"``) or zero (``"zero"``), physical parameters nominal."""
+        line-of-action half-gaps ``stageK.half_gap_m``, where an experiment asks for it
+        the initial place in each gap ``stageK.gap_position_fraction`` (uniform in
+        [-1, 1]), and ``case`` (the case's name, None for a sampled realization). Cases
+        come first: tolerances at their band centres (``"centre"``) or zero
+        (``"zero"``), physical parameters nominal, teeth centred in the gaps."""
         names = self.chain.tolerance_names()
         deviations = {
             n: np.array([0.0 if c["tolerances"] == "zero" else d.centre for c in self.cases])
             for n, d in zip(names, self.chain.deviations(), strict=True)
         }
         physical = {k: np.zeros(len(self.cases)) for k in self.parameters}
+        positions = np.zeros((len(self.cases), 2))
         if self.method != "cases":
-            d = len(names) + len(self.parameters)
+            d = self.dimensions
             u = (
                 saltelli_sample(self.n, d, self.seed)
                 if self.method == "saltelli"
@@ -162,11 +182,16 @@ class Study:
                 deviations[n] = np.r_[deviations[n], d.quantile(u[:, i])]
             for i, (k, d) in enumerate(self.parameters.items()):
                 physical[k] = np.r_[physical[k], d.quantile(u[:, len(names) + i])]
+            if self.samples_gap_position:
+                positions = np.r_[positions, 2.0 * u[:, -2:] - 1.0]
         table = evaluate_chain(self.chain, deviations)
         for (name, index), x in physical.items():
             table[f"{name}.{ELEMENTS[name][index]}_percent"] = x
         gaps = self.chain.half_gaps(table)
         table["stage1.half_gap_m"], table["stage2.half_gap_m"] = gaps[:, 0], gaps[:, 1]
+        if self.samples_gap_position:
+            table[GAP_POSITION_COLUMNS[0]] = positions[:, 0]
+            table[GAP_POSITION_COLUMNS[1]] = positions[:, 1]
         table["case"] = [c["name"] for c in self.cases] + [None] * (len(table) - len(self.cases))
         table.index.name = "realization"
         return table
@@ -376,11 +401,11 @@ def _experiments(items, errors) -> list[ExperimentSpec]:
         names.add(name)
         kind = item.pop("type", "custom")
         position = item.pop("gap_position", "centred")
-        if isinstance(position, str) and position not in GAP_POSITIONS:
+        if isinstance(position, str) and position not in (*GAP_POSITIONS, "sampled"):
             errors.add(
                 f"{key}.gap_position",
                 position,
-                f"must be one of {', '.join(GAP_POSITIONS)} or a number in [-1, 1]",
+                f"must be one of {', '.join(GAP_POSITIONS)}, sampled, or a number in [-1, 1]",
             )
         if kind not in EXPERIMENT_TYPES:
             errors.add(f"{key}.type", kind, f"must be one of {', '.join(EXPERIMENT_TYPES)}")
