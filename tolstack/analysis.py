@@ -95,17 +95,19 @@ def parse_analyses(table, chain, experiments, errors) -> dict:
         errors.add("analyses.second_order", second, "must be true or false")
     outputs = table.get("outputs")
     names = {s.name for s in experiments}
-    known = f"'{RETURN_DIFFERENCE}' or '<experiment>.<metric>'"
+
+    def check_output(key, output):
+        if output != RETURN_DIFFERENCE and str(output).split(".")[0] not in names:
+            errors.add(key, output, f"must be '{RETURN_DIFFERENCE}' or '<experiment>.<metric>'")
+
     for i, output in enumerate(outputs or ()):
-        if output != RETURN_DIFFERENCE and output.split(".")[0] not in names:
-            errors.add(f"analyses.outputs[{i}]", output, f"must be {known}")
+        check_output(f"analyses.outputs[{i}]", output)
     specs = []
     for i, item in enumerate(table.get("specs", [])):
         key = f"analyses.specs[{i}]"
         item = _table(item, key, ("output", "max", "min", "level"), errors)
         output = item.get("output")
-        if output != RETURN_DIFFERENCE and str(output).split(".")[0] not in names:
-            errors.add(f"{key}.output", output, f"must be {known}")
+        check_output(f"{key}.output", output)
         if ("max" in item) == ("min" in item):
             errors.add(key, item, "give exactly one of max and min")
             continue

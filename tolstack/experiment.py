@@ -83,6 +83,12 @@ class Experiment:
             object.__setattr__(self, name, steps)
 
     @property
+    def motor_boundary(self) -> str:
+        """How the motor enters the linearised train of the stability limit: ``"free"``
+        (a driven inertia) with a motor torque, else ``"fixed"`` (held or speed-driven)."""
+        return "free" if self.motor == "torque" else "fixed"
+
+    @property
     def output_points(self) -> int:
         """Number of output intervals ``duration / output_dt``."""
         return round(self.duration / self.output_dt)
@@ -139,3 +145,8 @@ class TorquePulse(Experiment):
         super().__init__(
             duration=duration, output_dt=output_dt, motor="fixed", load_torque_steps=steps
         )
+
+    @property
+    def release(self) -> float:
+        """Time [s] at which the release of the torque is complete."""
+        return self.load_torque_steps[1].t1

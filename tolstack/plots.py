@@ -71,19 +71,19 @@ def pinion_speed(time, speed, points, motor_speed: float, path=None) -> plt.Figu
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(time, speed, lw=0.6, color="C0", label="gear 1 (pinion)")
     ax.axhline(motor_speed, color="k", lw=0.8, ls=":", label=f"motor {motor_speed:g} rad/s")
-    near = np.searchsorted(time, points["time"].to_numpy())
+    marked = np.asarray(speed)[np.searchsorted(time, points["time"].to_numpy())]
     ax.plot(
         points["time"],
-        np.asarray(speed)[near],
+        marked,
         "o",
         mfc="none",
         color="C3",
         label="fluctuation points",
     )
-    for k, t in enumerate(points["time"], start=1):
+    for k, (t, w) in enumerate(zip(points["time"], marked, strict=True), start=1):
         ax.annotate(
             str(k),
-            (t, np.asarray(speed)[np.searchsorted(time, t)]),
+            (t, w),
             textcoords="offset points",
             xytext=(3, 6),
             fontsize=8,

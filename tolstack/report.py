@@ -269,7 +269,7 @@ def _paper(doc, out, res, study):
                 rows = {k: response.speed_fluctuation(t, w, transient) for k, w in speeds.items()}
                 doc.table(pd.DataFrame(rows).T, 7)
         if spec.type == "torque_pulse" and "theta5" in traces:
-            release = spec.experiment.load_torque_steps[1].t1
+            release = spec.experiment.release
             angles = {
                 "with backlash": traces.theta5.sel(realization=with_b).values,
                 "without backlash": traces.theta5.sel(realization=without).values,

@@ -52,10 +52,9 @@ def step_sizes(study: Study, samples: pd.DataFrame) -> dict[str, float]:
     """One RK4 step [s] per experiment for the whole study (the smallest stable step of
     all realizations), so that chunking cannot change the results."""
     train = study.train_for(samples)
-    return {
-        spec.name: train.stable_dt("free" if spec.experiment.motor == "torque" else "fixed")
-        for spec in study.experiments
-    }
+    boundaries = {spec.experiment.motor_boundary for spec in study.experiments}
+    dt = {boundary: train.stable_dt(boundary) for boundary in boundaries}
+    return {spec.name: dt[spec.experiment.motor_boundary] for spec in study.experiments}
 
 
 def compute_chunk(study: Study, samples: pd.DataFrame, name: str, dt: float):
@@ -98,8 +97,9 @@ def _responses(spec, ds) -> pd.DataFrame | None:
     rows = []
     for r, ok in zip(ds.realization.values, ds.status.values == 0, strict=True):
         if spec.type == "torque_pulse":
-            release = spec.experiment.load_torque_steps[1].t1
-            row = response.release_response(t, ds.theta5.sel(realization=r).values, release)
+            row = response.release_response(
+                t, ds.theta5.sel(realization=r).values, spec.experiment.release
+            )
         elif spec.type == "speed_startup":
             fluct = response.speed_fluctuation(
                 t, ds.omega5.sel(realization=r).values, spec.experiment.duration / 2
@@ -166,11 +166,12 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
         for lo in range(0, len(samples), study.chunk)
     ]
     pending = [c for c in chunks if not c.done()]
+    ran = sum(c.hi - c.lo for c in pending)
     total = len(samples) * len(study.experiments)
     started = time.perf_counter()
     bar = tqdm(
         total=total,
-        initial=total - sum(c.hi - c.lo for c in pending),
+        initial=total - ran,
         unit="realization",
         disable=not progress,
         desc=study.name,
@@ -188,14 +189,13 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
         {
             "finished": datetime.now(UTC).isoformat(timespec="seconds"),
             "seconds": round(seconds, 3),
-            "realizations_run": sum(c.hi - c.lo for c in pending),
+            "realizations_run": ran,
             "scheduler": scheduler or "local",
             "host": platform.node(),
         }
     )
     manifest["failed_realizations"] = failed
     atomic_write(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2)))
-    ran = sum(c.hi - c.lo for c in pending)
     rate = f", {ran / seconds:.1f} realizations/s" if ran and seconds > 0 else ""
     print(
         f"{study.name}: {len(samples)} realizations x {len(study.experiments)} experiments, "

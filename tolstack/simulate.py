@@ -106,8 +106,7 @@ def simulate(
     for name in names:
         check.one_of("channels", name, tuple(CHANNELS))
 
-    motor = "free" if experiment.motor == "torque" else "fixed"
-    step = _step(train, experiment, motor, dt)
+    step = _step(train, experiment, dt)
     every = round(experiment.output_dt / step)
     params = train.parameters(n)
     params[:, L.B1 : L.B2 + 1] = gaps
@@ -201,10 +200,10 @@ def _gap_position(value, n):
     return a
 
 
-def _step(train, experiment, motor, dt):
-    limit = train.stability_limit(motor)
+def _step(train, experiment, dt):
+    limit, stable = train.step_limits(experiment.motor_boundary)
     if dt is None:
-        dt = train.stable_dt(motor)
+        dt = stable
     else:
         dt = check.positive("dt", dt)
         if dt > limit:

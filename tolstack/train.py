@@ -199,19 +199,25 @@ class DriveTrain:
         rows = [_natural_frequencies(p, self, motor) for p in self._rows()]
         return rows[0] if self.realizations is None else np.array(rows)
 
+    def step_limits(self, motor: str = "fixed") -> tuple[float, float]:
+        """``(stability_limit, stable_dt)`` [s] from one eigen-solve per distinct row."""
+        rows = [_eigen_limits(p, self, motor) for p in _unique(self)]
+        limit = min(lim for lim, _ in rows)
+        dt = min(
+            min(SAFETY_FACTOR * lim, 2.0 * math.pi / (MIN_STEPS_PER_PERIOD * omega))
+            for lim, omega in rows
+        )
+        return limit, dt
+
     def stability_limit(self, motor: str = "fixed") -> float:
         """Largest stable RK4 step [s]: ``2.6 / max|lambda|`` over the eigenvalues of
         the linearised engaged system (smallest over realizations)."""
-        return min(_eigen_limits(p, self, motor)[0] for p in _unique(self))
+        return self.step_limits(motor)[0]
 
     def stable_dt(self, motor: str = "fixed") -> float:
         """The RK4 step [s] tolstack uses: ``SAFETY_FACTOR`` (0.5) of the stability
         limit, and at most a ``MIN_STEPS_PER_PERIOD`` (6)-th of the highest mode's period."""
-        dts = []
-        for p in _unique(self):
-            limit, omega = _eigen_limits(p, self, motor)
-            dts.append(min(SAFETY_FACTOR * limit, 2.0 * math.pi / (MIN_STEPS_PER_PERIOD * omega)))
-        return min(dts)
+        return self.step_limits(motor)[1]
 
     def matrices(self, motor: str = "fixed", mesh: str = "stiffest"):
         """Mass, damping and stiffness matrices ``M, C, K`` of the linearised system.
@@ -277,8 +283,12 @@ def _matrices(p, train, motor, mesh):
 
 def _natural_frequencies(p, train, motor):
     M, _, K = _matrices(p, train, motor, "stiffest")
-    w2 = linalg.eigh(K, M, eigvals_only=True)
-    return np.sqrt(np.clip(w2, 0.0, None)) / (2.0 * math.pi)
+    return _angular_frequencies(M, K) / (2.0 * math.pi)
+
+
+def _angular_frequencies(M, K):
+    """Undamped angular frequencies [rad/s] of ``M q'' + K q = 0``, ascending."""
+    return np.sqrt(np.clip(linalg.eigh(K, M, eigvals_only=True), 0.0, None))
 
 
 def _eigen_limits(p, train, motor):
@@ -288,8 +298,7 @@ def _eigen_limits(p, train, motor):
     minv = np.diag(1.0 / np.diag(M))
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ C]])
     lam = np.abs(linalg.eigvals(A)).max()
-    omega = 2.0 * math.pi * _natural_frequencies(p, train, motor).max()
-    return STABILITY_RADIUS / lam, omega
+    return STABILITY_RADIUS / lam, _angular_frequencies(M, K).max()
 
 
 def reference_drive() -> DriveTrain:
