@@ -1,7 +1,6 @@
 """Sensitivity indices and decision tables against known answers."""
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -17,6 +16,7 @@ from tolstack.analysis import (
     morris_return_difference,
     sobol_return_difference,
 )
+from tolstack.results import Results
 
 D = ts.Deviation
 
@@ -73,7 +73,7 @@ def constructed_results(n=4000, failed=()):
         [["dyn"] * n, samples.index], names=["experiment", "realization"]
     )
     metrics = pd.DataFrame({"y": y, "status": status}, index=index)
-    return SimpleNamespace(samples=samples, metrics=metrics)
+    return Results.from_frames(samples, metrics)
 
 
 def normal_class(name, cost, band):
@@ -138,7 +138,7 @@ def test_failed_realizations_are_left_out_of_indices_and_count_against_a_class()
 def test_sobol_indices_of_any_output_from_a_saltelli_study(tmp_path):
     from tests.test_study import TINY
     from tolstack.analysis import sobol_outputs
-    from tolstack.study import load_study
+    from tolstack.studyfile import load_study
 
     path = tmp_path / "saltelli.toml"
     path.write_text(
@@ -159,7 +159,7 @@ def test_sobol_indices_of_any_output_from_a_saltelli_study(tmp_path):
         [["dyn"] * len(samples), samples.index], names=["experiment", "realization"]
     )
     metrics = pd.DataFrame({"y": (2 * e1 + e4).to_numpy(), "status": 0}, index=index)
-    results = SimpleNamespace(samples=samples, metrics=metrics)
+    results = Results.from_frames(samples, metrics)
     table = sobol_outputs(results, ["dyn.y"], seed=4).set_index("input")
     expected = {
         "stage1.gear1.thickness_um": s1 / (s1 + s4),

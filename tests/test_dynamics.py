@@ -364,7 +364,7 @@ def test_per_realization_parameters():
     )
     np.testing.assert_array_equal(ds.y4.values[1], single.y4.values[0])
     assert not np.array_equal(ds.y4.values[0], ds.y4.values[1])
-    with pytest.raises(ValueError, match="3 per-realization rows but `backlash` has 2"):
+    with pytest.raises(ValueError, match="3 per-realization rows but `half_gaps` has 2"):
         ts.simulate(train.replace(mass=np.ones((3, 4))), exp, np.zeros((2, 2)))
 
 

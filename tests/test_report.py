@@ -9,7 +9,7 @@ from PIL import Image
 from tests.test_study import TINY
 from tolstack.report import write_report
 from tolstack.runner import run_study
-from tolstack.study import load_study
+from tolstack.studyfile import load_study
 
 EXTRA = """
 [[sampling.cases]]

@@ -12,7 +12,7 @@ import pytest
 
 from tolstack.results import open_results
 from tolstack.runner import run_study
-from tolstack.study import StudyError, load_study
+from tolstack.studyfile import StudyError, load_study
 
 TINY = """
 name = "tiny"
@@ -207,6 +207,6 @@ def test_sampled_gap_position_is_where_the_teeth_start(tmp_path):
     start = res.traces["pulse"].delta2.isel(time=0).to_series()
     expected = (fraction * res.samples["stage2.half_gap_m"]).loc[start.index]
     np.testing.assert_allclose(start.to_numpy(), expected.to_numpy(), rtol=1e-12, atol=1e-20)
-    from tolstack.analysis import input_columns
+    from tolstack.results import input_columns
 
     assert "stage1.gap_position_fraction" in input_columns(res.samples)

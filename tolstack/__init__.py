@@ -1,46 +1,72 @@
-"""tolstack: gear tolerances to return difference, backlash dynamics and decisions."""
+"""tolstack: gear tolerances to return difference, backlash dynamics and decisions.
 
-from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
-from tolstack.gears import Chain, Stage
-from tolstack.reference import reference_chain
-from tolstack.results import Results, open_results
-from tolstack.return_difference import (
-    EXACT_CONSTANT,
-    PAPER_CONSTANT,
-    ReturnDifference,
-    Spread,
-    return_difference,
-)
-from tolstack.runner import run_study
-from tolstack.simulate import simulate
-from tolstack.study import Study, StudyError, load_study
-from tolstack.summary import summarize, wilson_interval
-from tolstack.tolerance import Deviation
-from tolstack.train import DriveTrain, reference_drive
+The public names below are loaded on first use, so that importing one part of the
+package (say :mod:`tolstack.results`) does not import the others (numba, SALib).
+"""
 
-__all__ = [
-    "EXACT_CONSTANT",
-    "PAPER_CONSTANT",
-    "Chain",
-    "Deviation",
-    "ReturnDifference",
-    "Spread",
-    "Stage",
-    "reference_chain",
-    "return_difference",
-    "summarize",
-    "wilson_interval",
-    "DriveTrain",
-    "Experiment",
-    "SpeedStartup",
-    "Step",
-    "TorquePulse",
-    "reference_drive",
-    "simulate",
-    "Results",
-    "Study",
-    "StudyError",
-    "load_study",
-    "open_results",
-    "run_study",
-]
+import importlib
+import os
+import sys
+import types
+
+# The kernel's loops over lanes have a trip count fixed at compile time; LLVM unrolls
+# them fully, and only its SLP vectoriser (off in numba by default) then packs the
+# unrolled lanes into SIMD instructions: 30 instead of 26 M realization-steps/s on the
+# benchmark. It takes effect if numba is not imported before tolstack; results are the
+# same either way (no fast-math: the same IEEE operations, packed or not).
+os.environ.setdefault("NUMBA_SLP_VECTORIZE", "1")
+
+_EXPORTS = {
+    "Experiment": "tolstack.experiment",
+    "SpeedStartup": "tolstack.experiment",
+    "Step": "tolstack.experiment",
+    "TorquePulse": "tolstack.experiment",
+    "Chain": "tolstack.gears",
+    "Stage": "tolstack.gears",
+    "reference_chain": "tolstack.reference",
+    "reference_drive": "tolstack.reference",
+    "Results": "tolstack.results",
+    "open_results": "tolstack.results",
+    "EXACT_CONSTANT": "tolstack.return_difference",
+    "PAPER_CONSTANT": "tolstack.return_difference",
+    "ReturnDifference": "tolstack.return_difference",
+    "Spread": "tolstack.return_difference",
+    "return_difference": "tolstack.return_difference",
+    "run_study": "tolstack.runner",
+    "simulate": "tolstack.simulate",
+    "Study": "tolstack.study",
+    "StudyError": "tolstack.studyfile",
+    "load_study": "tolstack.studyfile",
+    "summarize": "tolstack.summary",
+    "wilson_interval": "tolstack.summary",
+    "Deviation": "tolstack.tolerance",
+    "DriveTrain": "tolstack.train",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'tolstack' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_EXPORTS])
+
+
+class _Package(types.ModuleType):
+    """The package, on which an exported function wins over the submodule of the same
+    name: ``tolstack.simulate`` and ``tolstack.return_difference`` stay the functions
+    when their modules are imported (the modules are in ``sys.modules``)."""
+
+    def __setattr__(self, name, value):
+        if isinstance(value, types.ModuleType) and _EXPORTS.get(name) == value.__name__:
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

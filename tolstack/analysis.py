@@ -1,22 +1,7 @@
 """Sensitivity analysis and tolerance-class decisions on a study's results.
 
-The ``[analyses]`` table of a study file::
-
-    [analyses]
-    seed = 7                    # SALib sampling and bootstrap seed
-    sobol_samples = 1024        # SALib Sobol base sample (power of two), return difference
-    second_order = false
-    outputs = ["return_difference_arcmin", "pulse.overshoot_percent"]   # default: all
-    [[analyses.specs]]
-    output = "return_difference_arcmin"
-    max = 6.0                   # or min = ...
-    level = 99.73               # % of parts that must meet it
-    [[analyses.classes]]
-    name = "fine"
-    cost = 1.4                  # relative cost
-    [analyses.classes.thickness.gear4]
-    upper = 45
-    lower = 25
+The ``[analyses]`` table of a study file that configures them is read by
+:mod:`tolstack.studyfile`.
 
 Policy for failed realizations (status other than ok): they are left out of the delta
 and PAWN indices of that experiment's outputs, and the number left out is reported with
@@ -41,16 +26,17 @@ from SALib.sample import sobol as sobol_sample
 from scipy.spatial import cKDTree
 
 from tolstack.gears import Chain
+from tolstack.results import RETURN_DIFFERENCE, Results, half_gaps
 from tolstack.return_difference import evaluate_chain
+from tolstack.sampling import problem
 from tolstack.summary import wilson_interval
+from tolstack.tolerance import quantiles
 
 ANALYSES_KEYS = ("outputs", "seed", "sobol_samples", "second_order", "specs", "classes")
-RETURN_DIFFERENCE = "return_difference_arcmin"
 DELTA_RESAMPLES = 50  # bootstrap resamples of Borgonovo's delta (plain bootstrap, "raw")
 EXTRAPOLATION = 0.01  # a class with more of its samples outside the study's gaps is flagged
 NEIGHBOURS = 5  # study realizations a class sample draws its dynamic outputs from
 CLASS_SAMPLES = 20_000  # Monte Carlo samples per tolerance class
-_EDGE = 1e-12
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,81 +67,11 @@ class ToleranceClass:
     chain: Chain
 
 
-def parse_analyses(table, chain, experiments, errors) -> dict:
-    """Validate ``[analyses]``; mistakes go to ``errors`` with their key paths."""
-    from tolstack.study import _table, with_tolerances
-
-    table = _table(table, "analyses", ANALYSES_KEYS, errors)
-    seed = errors.integer("analyses.seed", table.get("seed", 0), 0)
-    n = errors.integer("analyses.sobol_samples", table.get("sobol_samples", 1024), 2)
-    if n & (n - 1):
-        errors.add("analyses.sobol_samples", n, "must be a power of two")
-    second = table.get("second_order", False)
-    if not isinstance(second, bool):
-        errors.add("analyses.second_order", second, "must be true or false")
-    outputs = table.get("outputs")
-    names = {s.name for s in experiments}
-
-    def check_output(key, output):
-        if output != RETURN_DIFFERENCE and str(output).split(".")[0] not in names:
-            errors.add(key, output, f"must be '{RETURN_DIFFERENCE}' or '<experiment>.<metric>'")
-
-    for i, output in enumerate(outputs or ()):
-        check_output(f"analyses.outputs[{i}]", output)
-    specs = []
-    for i, item in enumerate(table.get("specs", [])):
-        key = f"analyses.specs[{i}]"
-        item = _table(item, key, ("output", "max", "min", "level"), errors)
-        output = item.get("output")
-        check_output(f"{key}.output", output)
-        if ("max" in item) == ("min" in item):
-            errors.add(key, item, "give exactly one of max and min")
-            continue
-        level = item.get("level", 99.73)
-        if not isinstance(level, int | float) or not 0 < level < 100:
-            errors.add(f"{key}.level", level, "must be a percentage in (0, 100)")
-        limit = item.get("max", item.get("min"))
-        if isinstance(limit, bool) or not isinstance(limit, int | float):
-            errors.add(key, limit, "max/min must be a number")
-            continue
-        specs.append(Spec(str(output), float(limit), "max" in item, float(level)))
-    classes = []
-    for i, item in enumerate(table.get("classes", [])):
-        key = f"analyses.classes[{i}]"
-        item = _table(item, key, ("name", "cost", "thickness", "centre_distance"), errors)
-        cost = item.get("cost", 1.0)
-        if isinstance(cost, bool) or not isinstance(cost, int | float) or cost < 0:
-            errors.add(f"{key}.cost", cost, "must be a number >= 0")
-        classes.append(
-            ToleranceClass(
-                str(item.get("name", f"class{i + 1}")),
-                float(cost),
-                with_tolerances(chain, item, key, errors),
-            )
-        )
-    return {
-        "seed": seed,
-        "sobol_samples": n,
-        "second_order": bool(second),
-        "outputs": list(outputs) if outputs else None,
-        "specs": specs,
-        "classes": classes,
-    }
-
-
-def _problem(chain: Chain) -> dict:
-    names = chain.tolerance_names()
-    return {"num_vars": len(names), "names": names, "bounds": [[0.0, 1.0]] * len(names)}
-
-
 def _return_difference(chain: Chain, u: np.ndarray) -> np.ndarray:
     """The chain's return difference [arcmin] at plan points ``u`` (rows in the unit cube,
     mapped through each tolerance's inverse CDF)."""
-    u = np.clip(u, _EDGE, 1.0 - _EDGE)
-    deviations = {
-        name: d.quantile(u[:, i])
-        for i, (name, d) in enumerate(zip(chain.tolerance_names(), chain.deviations(), strict=True))
-    }
+    x = quantiles(chain.deviations(), u)
+    deviations = dict(zip(chain.tolerance_names(), x.T, strict=True))
     return evaluate_chain(chain, deviations)[RETURN_DIFFERENCE].to_numpy()
 
 
@@ -174,14 +90,14 @@ def sobol_return_difference(
     and ``S1_distinguishable`` / ``ST_distinguishable`` (interval excludes zero); with
     ``second_order`` the ``S2`` matrix is in ``attrs["S2"]``.
     """
-    problem = _problem(chain)
-    u = sobol_sample.sample(problem, n, calc_second_order=second_order, seed=seed)
+    plan = problem(chain.tolerance_names())
+    u = sobol_sample.sample(plan, n, calc_second_order=second_order, seed=seed)
     result = salib_sobol.analyze(
-        problem, _return_difference(chain, u), calc_second_order=second_order, seed=seed
+        plan, _return_difference(chain, u), calc_second_order=second_order, seed=seed
     )
     table = pd.DataFrame(
         {k: result[k] for k in ("S1", "S1_conf", "ST", "ST_conf")},
-        index=pd.Index(problem["names"], name="input"),
+        index=pd.Index(plan["names"], name="input"),
     )
     table["S1_distinguishable"] = _distinguishable(table.S1, table.S1_conf)
     table["ST_distinguishable"] = _distinguishable(table.ST, table.ST_conf)
@@ -194,63 +110,41 @@ def morris_return_difference(chain: Chain, trajectories: int = 64, seed: int = 0
     """Morris elementary-effects screening of the return difference (SALib, 4 levels):
     ``mu_star`` [arcmin per unit of each input's probability scale], ``mu_star_conf``,
     ``sigma``, one row per tolerance."""
-    problem = _problem(chain)
-    x = morris_sample.sample(problem, trajectories, num_levels=4, seed=seed)
-    result = salib_morris.analyze(problem, x, _return_difference(chain, x), num_levels=4, seed=seed)
+    plan = problem(chain.tolerance_names())
+    x = morris_sample.sample(plan, trajectories, num_levels=4, seed=seed)
+    result = salib_morris.analyze(plan, x, _return_difference(chain, x), num_levels=4, seed=seed)
     table = pd.DataFrame(
         {k: result[k] for k in ("mu_star", "mu_star_conf", "sigma")},
-        index=pd.Index(problem["names"], name="input"),
+        index=pd.Index(plan["names"], name="input"),
     )
     table["distinguishable"] = _distinguishable(table.mu_star, table.mu_star_conf)
     return table
 
 
-def input_columns(samples: pd.DataFrame) -> list[str]:
-    """The sampled inputs among a study's sample columns: tooth thicknesses and centre
-    distances [µm], physical parameters [% of nominal] and initial gap positions."""
-    suffixes = ("thickness_um", "centre_distance_um", "_percent", "gap_position_fraction")
-    return [c for c in samples.columns if c.endswith(suffixes)]
+def _sampled_values(results: Results, outputs):
+    """``(output, values, usable)`` of each of ``outputs`` (default every output) over
+    the sampled realizations; usable where the experiment ran ok and the value is finite."""
+    index = results.sampled.index
+    for output in outputs or results.outputs():
+        y, usable = results.values(output, index)
+        yield output, y, usable & np.isfinite(y)
 
 
-def study_outputs(results) -> list[str]:
-    """Every analysable output of a study: the return difference and
-    ``<experiment>.<metric>`` for each metric of each experiment."""
-    names = [RETURN_DIFFERENCE]
-    for experiment, table in results.metrics.groupby(level="experiment"):
-        ok = table.drop(columns="status").dropna(axis=1, how="all")
-        names += [f"{experiment}.{c}" for c in ok.columns if ok[c].nunique() > 1]
-    return names
-
-
-def output_values(results, output: str, sampled: pd.Index) -> tuple[np.ndarray, np.ndarray]:
-    """Values of ``output`` for the realizations ``sampled`` and whether each is usable
-    (its experiment ran ok)."""
-    if output == RETURN_DIFFERENCE:
-        return results.samples.loc[sampled, output].to_numpy(), np.ones(len(sampled), bool)
-    experiment, metric = output.split(".", 1)
-    table = results.metrics.xs(experiment, level="experiment").loc[sampled]
-    return table[metric].to_numpy(), (table["status"] == 0).to_numpy()
-
-
-def sobol_outputs(results, outputs=None, seed: int = 0) -> pd.DataFrame:
+def sobol_outputs(results: Results, outputs=None, seed: int = 0) -> pd.DataFrame:
     """First and total order Sobol indices of every output of a study sampled with
     ``method = "saltelli"`` (its realizations after the cases are SALib's design, in
     order). An output with a failed realization is not analysed, since leaving a row
     out breaks the design: it is named in ``attrs["skipped"]``. One row per
     (output, input)."""
-    samples = results.samples[results.samples["case"].isna()]
-    inputs = input_columns(samples)
-    problem = {"num_vars": len(inputs), "names": inputs, "bounds": [[0.0, 1.0]] * len(inputs)}
+    inputs = results.inputs
     rows, skipped = [], {}
-    for output in outputs or study_outputs(results):
-        y, usable = output_values(results, output, samples.index)
-        usable = usable & np.isfinite(y)
+    for output, y, usable in _sampled_values(results, outputs):
         if not usable.all():
             skipped[output] = f"{int((~usable).sum())} failed realizations break the design"
             continue
         if np.ptp(y) == 0.0:
             continue
-        result = salib_sobol.analyze(problem, y, calc_second_order=False, seed=seed)
+        result = salib_sobol.analyze(problem(inputs), y, calc_second_order=False, seed=seed)
         for j, name in enumerate(inputs):
             rows.append(
                 {
@@ -266,7 +160,7 @@ def sobol_outputs(results, outputs=None, seed: int = 0) -> pd.DataFrame:
     return table
 
 
-def moment_independent(results, outputs=None, seed: int = 0) -> pd.DataFrame:
+def moment_independent(results: Results, outputs=None, seed: int = 0) -> pd.DataFrame:
     """Borgonovo's delta (SALib's plain-bootstrap ``delta_raw``, with the first-order
     index it estimates beside it) and PAWN
     of every output on the study's plain Monte Carlo sample: no extra runs.
@@ -276,27 +170,23 @@ def moment_independent(results, outputs=None, seed: int = 0) -> pd.DataFrame:
     few values), is skipped and named in ``attrs["skipped"]``. One row per
     (output, input).
     """
-    samples = results.samples[results.samples["case"].isna()]
-    inputs = input_columns(samples)
+    samples = results.sampled
+    inputs = results.inputs
     rows, skipped = [], {}
-    for output in outputs or study_outputs(results):
-        y, usable = output_values(results, output, samples.index)
-        usable = usable & np.isfinite(y)
+    for output, y, usable in _sampled_values(results, outputs):
         if usable.sum() < 20 or np.ptp(y[usable]) == 0.0:
             continue
         x = samples[inputs].to_numpy()[usable]
         varying = [i for i in range(len(inputs)) if np.ptp(x[:, i]) > 0]
-        problem = {
-            "num_vars": len(varying),
-            "names": [inputs[i] for i in varying],
-            "bounds": [[x[:, i].min(), x[:, i].max()] for i in varying],
-        }
+        plan = problem(
+            [inputs[i] for i in varying], [[x[:, i].min(), x[:, i].max()] for i in varying]
+        )
         try:
-            d, p = _delta_and_pawn(problem, x[:, varying], y[usable], seed)
+            d, p = _delta_and_pawn(plan, x[:, varying], y[usable], seed)
         except (np.linalg.LinAlgError, ValueError) as exc:  # a degenerate output density
             skipped[output] = str(exc).splitlines()[0]
             continue
-        for j, name in enumerate(problem["names"]):
+        for j, name in enumerate(plan["names"]):
             rows.append(
                 {
                     "output": output,
@@ -316,18 +206,18 @@ def moment_independent(results, outputs=None, seed: int = 0) -> pd.DataFrame:
     return table
 
 
-def _delta_and_pawn(problem, x, y, seed):
+def _delta_and_pawn(plan, x, y, seed):
     """SALib's delta and PAWN; the notices SALib's delta prints on binning (it resets
     the warning filters itself) are recorded and dropped, and its warning format put back."""
     formatting = warnings.formatwarning
     with warnings.catch_warnings(record=True):
-        d = salib_delta.analyze(problem, x, y, seed=seed, num_resamples=DELTA_RESAMPLES)
-        p = salib_pawn.analyze(problem, x, y, S=10, seed=seed)
+        d = salib_delta.analyze(plan, x, y, seed=seed, num_resamples=DELTA_RESAMPLES)
+        p = salib_pawn.analyze(plan, x, y, S=10, seed=seed)
     warnings.formatwarning = formatting
     return d, p
 
 
-def decision_table(results, specs, classes, seed: int = 0, confidence: float = 0.95):
+def decision_table(results: Results, specs, classes, seed: int = 0, confidence: float = 0.95):
     """For each tolerance class and spec: predicted mean, p95 and p99.73, the fraction
     out of spec with its Wilson interval, and pass or fail; plus the cheapest class
     that passes every spec.
@@ -345,8 +235,8 @@ def decision_table(results, specs, classes, seed: int = 0, confidence: float = 0
     the cheapest passing class or None.
     """
     rng = np.random.default_rng(seed)
-    study = results.samples[results.samples["case"].isna()]
-    gaps = study[["stage1.half_gap_m", "stage2.half_gap_m"]].to_numpy()
+    study = results.sampled
+    gaps = half_gaps(study)
     scale = gaps.std(axis=0) + 1e-30
     tree = cKDTree(gaps / scale)
     rows = []
@@ -364,7 +254,7 @@ def decision_table(results, specs, classes, seed: int = 0, confidence: float = 0
             if spec.output == RETURN_DIFFERENCE:
                 values = mc[RETURN_DIFFERENCE].to_numpy()
             else:
-                y, usable = output_values(results, spec.output, study.index)
+                y, usable = results.values(spec.output, study.index)
                 lookup = pd.Series(np.where(usable, y, np.nan), index=study.index)
                 values = lookup.loc[pick].to_numpy()
             bad = spec.out_of_spec(values)

@@ -32,7 +32,7 @@ def run(
 ):
     """Run STUDY, resuming where an earlier run of the same file stopped."""
     from tolstack.runner import run_study
-    from tolstack.study import StudyError, load_study
+    from tolstack.studyfile import StudyError, load_study
 
     out = out or Path("reports") / study.stem
     try:

@@ -7,9 +7,12 @@ constant; positive load torque opposes positive (driving) rotation of the load.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
+import pandas as pd
 
+from tolstack import response
 from tolstack import validation as check
 
 MOTOR_MODES = ("fixed", "speed", "torque")
@@ -53,7 +56,18 @@ class Experiment:
     motor_speed : float  [rad/s]
     motor_torque_constant, load_torque_constant : float  [N m]
     motor_torque_steps, load_torque_steps : tuple of Step
+
+    Attributes
+    ----------
+    response_channel : str or None
+        The channel (of :data:`tolstack.simulate.CHANNELS`) the experiment's response
+        measures are read from; None for a general experiment, which has none.
+    RESPONSES : dict of str to str
+        The names of the response measures of :meth:`responses` and their units.
     """
+
+    response_channel: ClassVar[str | None] = None
+    RESPONSES: ClassVar[dict[str, str]] = {}
 
     duration: float
     output_dt: float
@@ -101,12 +115,22 @@ class Experiment:
         """Motor torque [N m] at times ``t`` [s] (used in ``motor="torque"`` only)."""
         return self.motor_torque_constant + sum((s(t) for s in self.motor_torque_steps), 0.0 * t)
 
+    def responses(self, time, trace) -> pd.Series:
+        """The response measures (:attr:`RESPONSES`) of one realization's trace of
+        :attr:`response_channel` at ``time`` [s]."""
+        return pd.Series({name: np.nan for name in self.RESPONSES}, dtype=float)
+
 
 class SpeedStartup(Experiment):
     """Paper experiment 1: the motor turns at ``omega`` [rad/s] from rest.
 
     Defaults are the paper's: 1 rpm for 50 s with an output every 5 ms (10,000 points).
+    Its response is the load speed's mean and fluctuation above the mean (paper Fig. 3)
+    over the second half of the run.
     """
+
+    response_channel = "omega5"
+    RESPONSES = {"load_mean_speed": "rad/s", "load_speed_above_mean_percent": "%"}
 
     def __init__(
         self,
@@ -123,14 +147,32 @@ class SpeedStartup(Experiment):
             load_torque_constant=load_torque,
         )
 
+    def responses(self, time, trace) -> pd.Series:
+        fluctuation = response.speed_fluctuation(time, trace, self.duration / 2)
+        return pd.Series(
+            {
+                "load_mean_speed": fluctuation["mean"],
+                "load_speed_above_mean_percent": fluctuation["above_mean_percent"],
+            }
+        )
+
 
 class TorquePulse(Experiment):
     """Paper experiment 2: a fixed motor and a load torque pulse
     ``torque * (STEP(t, on0, 0, on1, 1) + STEP(t, off0, 0, off1, -1))``.
 
     Defaults are the paper's: 1 N m on over (0, 1 ms), off over (2 s, 2.001 s), 15 s,
-    output every 0.5 ms (30,000 points).
+    output every 0.5 ms (30,000 points). Its response is the load angle's decay after
+    the release (paper Fig. 4, :func:`tolstack.response.release_response`).
     """
+
+    response_channel = "theta5"
+    RESPONSES = {
+        "overshoot_percent": "%",
+        "decay_time": "s",
+        "oscillations": "1",
+        "release_amplitude": "rad",
+    }
 
     def __init__(
         self,
@@ -150,3 +192,6 @@ class TorquePulse(Experiment):
     def release(self) -> float:
         """Time [s] at which the release of the torque is complete."""
         return self.load_torque_steps[1].t1
+
+    def responses(self, time, trace) -> pd.Series:
+        return response.release_response(time, trace, self.release)

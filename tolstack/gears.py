@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from tolstack import validation as check
+from tolstack.results import backlash_column
 from tolstack.return_difference import (
     PAPER_CONSTANT,
     ReturnDifference,
@@ -170,7 +171,7 @@ class Chain:
         """Line-of-action half-gaps [m], shape (n, stages), of sampled backlash."""
         return np.column_stack(
             [
-                s.half_gap(samples[f"stage{k + 1}.backlash_um"].to_numpy())
+                s.half_gap(samples[backlash_column(k + 1)].to_numpy())
                 for k, s in enumerate(self.stages)
             ]
         )

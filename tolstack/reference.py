@@ -46,8 +46,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from tolstack.gears import Chain, Stage
 from tolstack.tolerance import Deviation
+from tolstack.train import DriveTrain
 
 STEEL_DENSITY = 7850.0  # kg/m^3
 SHEAR_MODULUS = 79.3e9  # Pa, steel
@@ -62,7 +65,6 @@ COUPLING_DAMPING_RATIO = 0.05
 MOTOR_INERTIA = 2e-6  # kg m^2
 LOAD_INERTIA = 5.0  # kg m^2
 LOAD_COULOMB_FRICTION = 0.005  # N m
-FRICTION_SMOOTHING_SPEED = 1e-3  # rad/s
 FACE_WIDTHS = (5e-3, 8e-3)  # m, stage 1 and stage 2
 SHAFTS = ((4e-3, 20e-3), (6e-3, 15e-3))  # (diameter, length) m of the shafts of k1, k2
 
@@ -104,3 +106,36 @@ def shaft_stiffnesses() -> list[float]:
     and ``k3`` of the output coupling."""
     shafts = [SHEAR_MODULUS * math.pi * d**4 / (32.0 * length) for d, length in SHAFTS]
     return [*shafts, COUPLING_STIFFNESS]
+
+
+def reference_drive() -> DriveTrain:
+    """The reference drive as a dynamic system (see the module docstring)."""
+    chain = reference_chain()
+    masses, gear_inertias = gear_disks(chain)
+    inertia = np.r_[MOTOR_INERTIA, gear_inertias, LOAD_INERTIA]
+    base_radius = np.array([r * 1e-3 for s in chain.stages for r in s.base_radii])
+    shafts = np.array(shaft_stiffnesses())
+    ends = ((0, 1), (2, 3), (4, 5))
+    j_eff = np.array([inertia[a] * inertia[b] / (inertia[a] + inertia[b]) for a, b in ends])
+    zeta = np.array([SHAFT_DAMPING_RATIO, SHAFT_DAMPING_RATIO, COUPLING_DAMPING_RATIO])
+    j_eff[2] = inertia[5]  # the coupling's damping is set on the load's mode
+    bearing = np.full(4, BEARING_STIFFNESS)
+    width = np.array(FACE_WIDTHS)
+    friction_c = np.zeros(6)
+    friction_c[5] = LOAD_COULOMB_FRICTION
+    return DriveTrain(
+        inertia=inertia,
+        mass=np.array(masses),
+        base_radius=base_radius,
+        shaft_stiffness=shafts,
+        shaft_damping=2.0 * zeta * np.sqrt(shafts * j_eff),
+        bearing_stiffness=bearing,
+        bearing_damping=2.0 * BEARING_DAMPING_RATIO * np.sqrt(bearing * np.array(masses)),
+        mesh_stiffness_single=SINGLE_TOOTH_STIFFNESS * width,
+        mesh_stiffness_double=DOUBLE_CONTACT_STIFFNESS * width,
+        contact_ratio=np.array([s.contact_ratio for s in chain.stages]),
+        mesh_damping_ratio=np.full(2, MESH_DAMPING_RATIO),
+        pinion_teeth=np.array([float(s.teeth[0]) for s in chain.stages]),
+        viscous_friction=np.zeros(6),
+        coulomb_friction=friction_c,
+    )

@@ -14,9 +14,12 @@ from pathlib import Path
 import pandas as pd
 
 from tolstack import analysis, plots, response
-from tolstack.results import open_results
+from tolstack.experiment import SpeedStartup, TorquePulse
+from tolstack.results import CASE, RETURN_DIFFERENCE, STUDY, open_results
 from tolstack.return_difference import return_difference
-from tolstack.study import load_study
+from tolstack.simulate import CHANNELS
+from tolstack.studyfile import load_study
+from tolstack.train import ELEMENTS
 
 START_TRANSIENT = 10.0  # s (at most half the run): start-up impacts are over by then
 
@@ -67,7 +70,7 @@ def write_report(out) -> Path:
     """Write the report of the results folder ``out``; return the path of index.html."""
     out = Path(out)
     res = open_results(out)
-    study = load_study(out / "study.toml")
+    study = load_study(out / STUDY)
     (out / "figures").mkdir(exist_ok=True)
     doc = _Doc(f"tolstack study: {study.name}")
     m = res.manifest
@@ -78,7 +81,7 @@ def write_report(out) -> Path:
         f"realization-experiments; computed in {seconds:.0f} s. Study file sha256 "
         f"{m['digest'][:16]}."
     )
-    sampled = res.samples[res.samples["case"].isna()]
+    sampled = res.sampled
     _answer(doc, out, res, study, sampled)
     _return_difference(doc, out, study, sampled)
     _sensitivity(doc, out, res, study, sampled)
@@ -138,7 +141,7 @@ def _return_difference(doc, out, study, sampled):
 
 def _spec_limit(study):
     for spec in study.analyses.get("specs", []):
-        if spec.output == analysis.RETURN_DIFFERENCE:
+        if spec.output == RETURN_DIFFERENCE:
             return spec.limit
     return None
 
@@ -219,7 +222,7 @@ def _per_output(doc, out, indices, kind, value, label):
 def _case(res, study, tolerances):
     for case in study.cases:
         if case["tolerances"] == tolerances:
-            return int(res.samples.index[res.samples["case"] == case["name"]][0])
+            return int(res.samples.index[res.samples[CASE] == case["name"]][0])
     return None
 
 
@@ -234,7 +237,7 @@ def _paper(doc, out, res, study):
             continue
         t = traces.time.values
         transient = min(START_TRANSIENT, spec.experiment.duration / 2)
-        if spec.type == "speed_startup" and "omega1" in traces:
+        if isinstance(spec.experiment, SpeedStartup) and "omega1" in traces:
             omega = spec.experiment.motor_speed
             w1 = traces.omega1.sel(realization=with_b).values
             points = response.fluctuation_points(t, w1, omega, transient, relative_height=0.02)
@@ -268,7 +271,7 @@ def _paper(doc, out, res, study):
                 doc.figure("fig3_load_speed.png", "Fig. 3: load speed after start-up")
                 rows = {k: response.speed_fluctuation(t, w, transient) for k, w in speeds.items()}
                 doc.table(pd.DataFrame(rows).T, 7)
-        if spec.type == "torque_pulse" and "theta5" in traces:
+        if isinstance(spec.experiment, TorquePulse) and "theta5" in traces:
             release = spec.experiment.release
             angles = {
                 "with backlash": traces.theta5.sel(realization=with_b).values,
@@ -277,9 +280,7 @@ def _paper(doc, out, res, study):
             plots.load_response(t, angles, release, out / "figures" / "fig4_load_response.png")
             doc.figure("fig4_load_response.png", "Fig. 4: load response to the torque pulse")
             doc.table(
-                pd.DataFrame(
-                    {k: response.release_response(t, a, release) for k, a in angles.items()}
-                ).T
+                pd.DataFrame({k: spec.experiment.responses(t, a) for k, a in angles.items()}).T
             )
 
 
@@ -287,28 +288,26 @@ def _bands(doc, out, res, study):
     shown = False
     for spec in study.experiments:
         traces = res.traces.get(spec.name)
-        channel = {
-            "torque_pulse": ("theta5", "load angle [mrad]", 1e3),
-            "speed_startup": ("omega5", "load speed [mrad/s]", 1e3),
-        }.get(spec.type)
-        if traces is None or channel is None or channel[0] not in traces:
+        channel = spec.experiment.response_channel
+        if traces is None or channel is None or channel not in traces:
             continue
-        cases = res.samples.index[res.samples["case"].notna()]
-        keep = [r for r in traces.realization.values if r not in cases]
+        keep = [r for r in traces.realization.values if r in res.sampled.index]
         if len(keep) < 3:
             continue
         if not shown:
             doc.heading("Ensemble responses")
             shown = True
         name = f"bands_{spec.name}.png"
+        _, units, long_name = CHANNELS[channel]
+        label = f"{long_name} [m{units}]"
         plots.percentile_bands(
             traces.time.values,
-            traces[channel[0]].sel(realization=keep).values,
-            channel[1],
-            channel[2],
+            traces[channel].sel(realization=keep).values,
+            label,
+            1e3,
             out / "figures" / name,
         )
-        doc.figure(name, f"{spec.name}: percentile bands of the {channel[1]}")
+        doc.figure(name, f"{spec.name}: percentile bands of the {label}")
 
 
 def _inputs(doc, out, res, study):
@@ -324,8 +323,6 @@ def _inputs(doc, out, res, study):
         }
         for name, d in zip(study.chain.tolerance_names(), study.chain.deviations(), strict=True)
     }
-    from tolstack.study import ELEMENTS
-
     for (name, index), d in study.parameters.items():
         rows[f"{name}.{ELEMENTS[name][index]}"] = {
             "upper": d.upper,

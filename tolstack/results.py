@@ -1,4 +1,19 @@
-"""Open a study's results folder for exploring in pandas, xarray and seaborn."""
+"""The results folder of a study: its file names, its column names, and :class:`Results`
+to explore it in pandas, xarray and seaborn.
+
+Layout of a results folder::
+
+    manifest.json          study file hash, seed, package versions, step sizes, runs
+    study.toml             the study file, as run
+    samples.parquet        every realization's inputs, drawn once, written first
+    chunks/<experiment>/<first>-<last>.parquet   one finished chunk of metrics
+    chunks/<experiment>/<first>-<last>.nc        its kept traces, if any
+    results.parquet        all metrics, one row per (experiment, realization)
+    traces_<experiment>.nc the kept traces, assembled
+
+:mod:`tolstack.runner` writes it through the names below; :mod:`tolstack.analysis` and
+:mod:`tolstack.report` read it through :class:`Results`. Nothing here imports numba.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +21,85 @@ import json
 from functools import cached_property
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import xarray as xr
 
-from tolstack.simulate import STATUS
+from tolstack.kernel.layout import STATUS
+
+MANIFEST = "manifest.json"
+STUDY = "study.toml"
+SAMPLES = "samples.parquet"
+RESULTS = "results.parquet"
+CHUNKS = "chunks"
+
+CASE = "case"  # a fixed case's name; None for a sampled realization
+RETURN_DIFFERENCE = "return_difference_arcmin"  # the chain's, at the output shaft
+# suffixes of the sampled inputs among the samples' columns
+INPUT_SUFFIXES = ("thickness_um", "centre_distance_um", "_percent", "gap_position_fraction")
+
+
+def traces_file(experiment: str) -> str:
+    """File name of an experiment's assembled traces."""
+    return f"traces_{experiment}.nc"
+
+
+def chunk_stem(experiment: str, lo: int, hi: int) -> Path:
+    """Path (relative to the folder, without suffix) of the chunk of realizations
+    ``lo .. hi - 1`` of an experiment."""
+    return Path(CHUNKS) / experiment / f"{lo:06d}-{hi - 1:06d}"
+
+
+def tolerance_column(name: str) -> str:
+    """Column of a sampled tolerance ``stageK.gearG.thickness`` or
+    ``stageK.centre_distance`` [µm]."""
+    return f"{name}_um"
+
+
+def backlash_column(stage: int) -> str:
+    """Column of stage ``stage``'s (1-based) circumferential backlash ``j_t`` [µm]."""
+    return f"stage{stage}.backlash_um"
+
+
+def stage_return_difference_column(stage: int) -> str:
+    """Column of a stage's return difference on its driven shaft [arcmin]."""
+    return f"stage{stage}.return_difference_arcmin"
+
+
+def half_gap_column(stage: int) -> str:
+    """Column of a stage's line-of-action half-gap [m]."""
+    return f"stage{stage}.half_gap_m"
+
+
+def gap_position_column(stage: int) -> str:
+    """Column of the sampled initial place of the teeth in a stage's gap, in [-1, 1]."""
+    return f"stage{stage}.gap_position_fraction"
+
+
+def parameter_column(field: str, element: str) -> str:
+    """Column of a sampled physical parameter [% of its nominal value]."""
+    return f"{field}.{element}_percent"
+
+
+def input_columns(samples: pd.DataFrame) -> list[str]:
+    """The sampled inputs among a study's sample columns: tooth thicknesses and centre
+    distances [µm], physical parameters [% of nominal] and initial gap positions."""
+    return [c for c in samples.columns if c.endswith(INPUT_SUFFIXES)]
+
+
+def half_gaps(samples: pd.DataFrame) -> np.ndarray:
+    """Line-of-action half-gaps [m], shape (n, stages), of a study's samples."""
+    stages = sum(c.endswith("half_gap_m") for c in samples.columns)
+    return samples[[half_gap_column(k + 1) for k in range(stages)]].to_numpy()
+
+
+def sampled_rows(samples: pd.DataFrame) -> pd.DataFrame:
+    """The sampled realizations of a study, without its fixed cases."""
+    return samples[samples[CASE].isna()]
 
 
 class Results:
-    """A finished (or partly finished) study run; see :mod:`tolstack.runner` for the files.
+    """A finished (or partly finished) study run.
 
     Attributes
     ----------
@@ -32,28 +118,66 @@ class Results:
 
     def __init__(self, path):
         self.path = Path(path)
-        if not (self.path / "manifest.json").exists():
-            raise ValueError(f"`path` = {str(path)!r}: no study results there (no manifest.json).")
-        self.manifest = json.loads((self.path / "manifest.json").read_text())
+        if not (self.path / MANIFEST).exists():
+            raise ValueError(f"`path` = {str(path)!r}: no study results there (no {MANIFEST}).")
+        self.manifest = json.loads((self.path / MANIFEST).read_text())
+
+    @classmethod
+    def from_frames(cls, samples: pd.DataFrame, metrics: pd.DataFrame, manifest=None) -> Results:
+        """Results held in memory (``samples`` and ``metrics`` as :attr:`samples` and
+        :attr:`metrics` would read them), for analyses of results made elsewhere."""
+        results = cls.__new__(cls)
+        results.path = None
+        results.manifest = dict(manifest or {})
+        results.__dict__.update(samples=samples, metrics=metrics, traces={})
+        return results
 
     @cached_property
     def samples(self) -> pd.DataFrame:
-        return pd.read_parquet(self.path / "samples.parquet")
+        return pd.read_parquet(self.path / SAMPLES)
 
     @cached_property
     def metrics(self) -> pd.DataFrame:
-        return pd.read_parquet(self.path / "results.parquet")
+        return pd.read_parquet(self.path / RESULTS)
 
     @cached_property
     def traces(self) -> dict[str, xr.Dataset]:
         return {
             p.stem.removeprefix("traces_"): xr.load_dataset(p)
-            for p in sorted(self.path.glob("traces_*.nc"))
+            for p in sorted(self.path.glob(traces_file("*")))
         }
 
     @property
     def status(self) -> pd.DataFrame:
         return self.metrics["status"].map(dict(enumerate(STATUS))).unstack("experiment")
+
+    @property
+    def sampled(self) -> pd.DataFrame:
+        """:attr:`samples` without the fixed cases."""
+        return sampled_rows(self.samples)
+
+    @property
+    def inputs(self) -> list[str]:
+        """The columns of :attr:`samples` that were sampled (:func:`input_columns`)."""
+        return input_columns(self.samples)
+
+    def outputs(self) -> list[str]:
+        """Every analysable output: the return difference and ``<experiment>.<metric>``
+        for each metric of each experiment that varies."""
+        names = [RETURN_DIFFERENCE]
+        for experiment, table in self.metrics.groupby(level="experiment"):
+            ok = table.drop(columns="status").dropna(axis=1, how="all")
+            names += [f"{experiment}.{c}" for c in ok.columns if ok[c].nunique() > 1]
+        return names
+
+    def values(self, output: str, index: pd.Index) -> tuple[np.ndarray, np.ndarray]:
+        """Values of ``output`` for the realizations ``index`` and whether each is usable
+        (its experiment ran ok)."""
+        if output == RETURN_DIFFERENCE:
+            return self.samples.loc[index, output].to_numpy(), np.ones(len(index), bool)
+        experiment, metric = output.split(".", 1)
+        table = self.metrics.xs(experiment, level="experiment").loc[index]
+        return table[metric].to_numpy(), (table["status"] == 0).to_numpy()
 
     def table(self, experiment: str) -> pd.DataFrame:
         """Samples joined with one experiment's metrics: one row per realization."""

@@ -24,7 +24,14 @@ import numpy as np
 import pandas as pd
 
 from tolstack import validation as check
+from tolstack.results import (
+    RETURN_DIFFERENCE,
+    backlash_column,
+    stage_return_difference_column,
+    tolerance_column,
+)
 from tolstack.sampling import unit_sample
+from tolstack.tolerance import quantiles
 
 PAPER_CONSTANT = 6.878
 EXACT_CONSTANT = 2.0 * (180.0 * 60.0 / math.pi) / 1000.0  # 6.87549 arcmin·mm/µm
@@ -240,11 +247,8 @@ def sample_chain(
     """
     _check_constant(constant)
     names = chain.tolerance_names()
-    u = unit_sample(n, len(names), seed, method)
-    deviations = {}
-    for col, (name, deviation) in enumerate(zip(names, chain.deviations(), strict=True)):
-        deviations[name] = deviation.quantile(u[:, col])
-    return evaluate_chain(chain, deviations, constant)
+    x = quantiles(chain.deviations(), unit_sample(n, len(names), seed, method))
+    return evaluate_chain(chain, dict(zip(names, x.T, strict=True)), constant)
 
 
 def evaluate_chain(chain, deviations: dict, constant: float = PAPER_CONSTANT) -> pd.DataFrame:
@@ -272,12 +276,12 @@ def evaluate_chain(chain, deviations: dict, constant: float = PAPER_CONSTANT) ->
         for _ in stage.tolerances:
             name = next(names)
             x = np.asarray(deviations[name], dtype=float)
-            columns[f"{name}_um"] = x
+            columns[tolerance_column(name)] = x
             total = total + x
         backlash = 2.0 * math.tan(math.radians(stage.pressure_angle)) * total
         angle = _arcmin_per_um(stage, constant) * backlash
-        columns[f"stage{k + 1}.backlash_um"] = backlash
-        columns[f"stage{k + 1}.return_difference_arcmin"] = angle
+        columns[backlash_column(k + 1)] = backlash
+        columns[stage_return_difference_column(k + 1)] = angle
         output = output + factor * angle
-    columns["return_difference_arcmin"] = output
+    columns[RETURN_DIFFERENCE] = output
     return pd.DataFrame(columns)

@@ -1,14 +1,5 @@
-"""Run a study in resumable chunks, locally or on Dask workers.
-
-Layout of a results folder::
-
-    manifest.json          study file hash, seed, package versions, step sizes, runs
-    study.toml             the study file, as run
-    samples.parquet        every realization's inputs, drawn once, written first
-    chunks/<experiment>/<first>-<last>.parquet   one finished chunk of metrics
-    chunks/<experiment>/<first>-<last>.nc        its kept traces, if any
-    results.parquet        all metrics, one row per (experiment, realization)
-    traces_<experiment>.nc the kept traces, assembled
+"""Run a study in resumable chunks, locally or on Dask workers, into a results folder
+(its layout and names are :mod:`tolstack.results`').
 
 Every file is written under a temporary name and renamed, so a killed run leaves only
 whole files; the same command then runs only the chunks that are missing. A
@@ -31,13 +22,12 @@ import pandas as pd
 import xarray as xr
 from tqdm import tqdm
 
-from tolstack import response
-from tolstack.simulate import simulate
-from tolstack.study import GAP_POSITION_COLUMNS, Study, StudyError
+from tolstack import results as folder
+from tolstack.simulate import simulate, step_for
+from tolstack.study import Study
+from tolstack.studyfile import StudyError
 
 PACKAGES = ("tolstack", "numpy", "scipy", "numba", "pandas", "xarray", "pyarrow", "SALib")
-GAP_COLUMNS = ["stage1.half_gap_m", "stage2.half_gap_m"]
-RESPONSE_CHANNEL = {"torque_pulse": "theta5", "speed_startup": "omega5"}
 
 
 def atomic_write(path: Path, write) -> None:
@@ -49,12 +39,11 @@ def atomic_write(path: Path, write) -> None:
 
 
 def step_sizes(study: Study, samples: pd.DataFrame) -> dict[str, float]:
-    """One RK4 step [s] per experiment for the whole study (the smallest stable step of
-    all realizations), so that chunking cannot change the results."""
+    """The RK4 step [s] each experiment runs with for the whole study (the smallest
+    stable step of all realizations, shortened to divide the output interval), so that
+    chunking cannot change the results."""
     train = study.train_for(samples)
-    boundaries = {spec.experiment.motor_boundary for spec in study.experiments}
-    dt = {boundary: train.stable_dt(boundary) for boundary in boundaries}
-    return {spec.name: dt[spec.experiment.motor_boundary] for spec in study.experiments}
+    return {spec.name: step_for(train, spec.experiment) for spec in study.experiments}
 
 
 def compute_chunk(study: Study, samples: pd.DataFrame, name: str, dt: float):
@@ -63,63 +52,46 @@ def compute_chunk(study: Study, samples: pd.DataFrame, name: str, dt: float):
     Returns the metrics (one row per realization: the kernel's running metrics,
     ``status`` and the experiment's response measures) and the kept traces or None.
     """
-    spec = next(s for s in study.experiments if s.name == name)
+    spec = study.experiment(name)
+    experiment = spec.experiment
     index = samples.index.to_numpy()
     keep = index < study.trace_realizations
     channels = set(study.traces if keep.any() else ())
-    if spec.type in RESPONSE_CHANNEL:
-        channels.add(RESPONSE_CHANNEL[spec.type])
+    if experiment.response_channel is not None:
+        channels.add(experiment.response_channel)
     ds = simulate(
         study.train_for(samples),
-        spec.experiment,
-        samples[GAP_COLUMNS].to_numpy(),
-        gap_position=(
-            samples[list(GAP_POSITION_COLUMNS)].to_numpy()
-            if spec.gap_position == "sampled"
-            else spec.gap_position
-        ),
+        experiment,
+        folder.half_gaps(samples),
+        gap_position=study.gap_positions(spec, samples),
         dt=dt,
         channels=sorted(channels),
     )
     ds = ds.assign_coords(realization=index)
     metrics = ds.drop_dims("time").to_dataframe()
-    metrics = metrics.drop(columns=["half_gap1", "half_gap2"])
-    responses = _responses(spec, ds)
-    if responses is not None:
-        metrics = metrics.join(responses)
+    metrics = metrics.drop(columns=[v for v in metrics.columns if v.startswith("half_gap")])
+    if experiment.response_channel is not None:
+        metrics = metrics.join(_responses(experiment, ds))
     traces = ds[list(study.traces)].isel(realization=np.nonzero(keep)[0]) if keep.any() else None
     return metrics, traces
 
 
-def _responses(spec, ds) -> pd.DataFrame | None:
+def _responses(experiment, ds) -> pd.DataFrame:
     """The experiment's response measures per realization (NaN where it failed)."""
     t = ds.time.values
-    rows = []
-    for r, ok in zip(ds.realization.values, ds.status.values == 0, strict=True):
-        if spec.type == "torque_pulse":
-            row = response.release_response(
-                t, ds.theta5.sel(realization=r).values, spec.experiment.release
-            )
-        elif spec.type == "speed_startup":
-            fluct = response.speed_fluctuation(
-                t, ds.omega5.sel(realization=r).values, spec.experiment.duration / 2
-            )
-            row = pd.Series(
-                {
-                    "load_mean_speed": fluct["mean"],
-                    "load_speed_above_mean_percent": fluct["above_mean_percent"],
-                }
-            )
-        else:
-            return None
-        rows.append(row if ok else row * np.nan)
+    trace = ds[experiment.response_channel].values
+    nan = pd.Series(np.nan, index=list(experiment.RESPONSES))
+    rows = [
+        experiment.responses(t, trace[j]) if ok else nan
+        for j, ok in enumerate(ds.status.values == 0)
+    ]
     return pd.DataFrame(rows, index=ds.realization.to_index())
 
 
 class _Chunk:
     def __init__(self, out: Path, name: str, lo: int, hi: int):
         self.name, self.lo, self.hi = name, lo, hi
-        stem = out / "chunks" / name / f"{lo:06d}-{hi - 1:06d}"
+        stem = out / folder.chunk_stem(name, lo, hi)
         self.metrics, self.traces = stem.with_suffix(".parquet"), stem.with_suffix(".nc")
 
     def done(self) -> bool:
@@ -149,16 +121,16 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = _manifest(study, out)
-    if not (out / "study.toml").exists():
-        atomic_write(out / "study.toml", lambda p: p.write_bytes(study.path.read_bytes()))
-    samples_path = out / "samples.parquet"
+    if not (out / folder.STUDY).exists():
+        atomic_write(out / folder.STUDY, lambda p: p.write_bytes(study.path.read_bytes()))
+    samples_path = out / folder.SAMPLES
     if not samples_path.exists():
         atomic_write(samples_path, study.samples().to_parquet)
     samples = pd.read_parquet(samples_path)
     if "dt" not in manifest:
         manifest["dt"] = step_sizes(study, samples)
     dts = manifest["dt"]
-    atomic_write(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2)))
+    _write_manifest(out, manifest)
 
     chunks = [
         _Chunk(out, spec.name, lo, min(lo + study.chunk, len(samples)))
@@ -183,7 +155,7 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     bar.close()
     seconds = time.perf_counter() - started
     _assemble(study, out, chunks)
-    results = pd.read_parquet(out / "results.parquet")
+    results = pd.read_parquet(out / folder.RESULTS)
     failed = int((results["status"] != 0).sum())
     manifest["runs"].append(
         {
@@ -195,7 +167,7 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
         }
     )
     manifest["failed_realizations"] = failed
-    atomic_write(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2)))
+    _write_manifest(out, manifest)
     rate = f", {ran / seconds:.1f} realizations/s" if ran and seconds > 0 else ""
     print(
         f"{study.name}: {len(samples)} realizations x {len(study.experiments)} experiments, "
@@ -205,8 +177,12 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     return manifest
 
 
+def _write_manifest(out: Path, manifest: dict) -> None:
+    atomic_write(out / folder.MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=2)))
+
+
 def _manifest(study: Study, out: Path) -> dict:
-    path = out / "manifest.json"
+    path = out / folder.MANIFEST
     if path.exists():
         manifest = json.loads(path.read_text())
         if manifest["digest"] != study.digest:
@@ -274,6 +250,6 @@ def _assemble(study: Study, out: Path, chunks) -> None:
         kept = [c.traces for c in mine if c.traces.exists()]
         if kept:
             traces = xr.concat([xr.load_dataset(p) for p in kept], dim="realization")
-            atomic_write(out / f"traces_{spec.name}.nc", traces.to_netcdf)
+            atomic_write(out / folder.traces_file(spec.name), traces.to_netcdf)
     results = pd.concat(frames).reorder_levels(["experiment", "realization"]).sort_index()
-    atomic_write(out / "results.parquet", results.to_parquet)
+    atomic_write(out / folder.RESULTS, results.to_parquet)

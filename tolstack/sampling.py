@@ -13,7 +13,21 @@ from scipy.stats import qmc
 from tolstack import validation as check
 
 METHODS = ("random", "lhs", "sobol")
-_EDGE = 2.0**-53  # keeps inverse CDFs finite at the plan's 0 and 1
+EDGE = 2.0**-53  # plans are clipped to [EDGE, 1 - EDGE]: inverse CDFs stay finite
+
+
+def clip_unit(u) -> np.ndarray:
+    """``u`` clipped into the open unit cube ``[EDGE, 1 - EDGE]``, where every inverse
+    CDF is finite."""
+    return np.clip(np.asarray(u, dtype=float), EDGE, 1.0 - EDGE)
+
+
+def problem(names, bounds=None) -> dict:
+    """A SALib problem over the inputs ``names``: on the unit cube (plans mapped through
+    each input's inverse CDF afterwards), or on ``bounds`` (one ``[low, high]`` each)."""
+    names = list(names)
+    bounds = [[0.0, 1.0]] * len(names) if bounds is None else [list(b) for b in bounds]
+    return {"num_vars": len(names), "names": names, "bounds": bounds}
 
 
 def unit_sample(n: int, d: int, seed: int, method: str = "lhs") -> np.ndarray:
@@ -46,7 +60,7 @@ def unit_sample(n: int, d: int, seed: int, method: str = "lhs") -> np.ndarray:
         u = qmc.LatinHypercube(d, rng=rng).random(n)
     else:
         u = qmc.Sobol(d, scramble=True, rng=rng).random(n)
-    return np.clip(u, _EDGE, 1.0 - _EDGE)
+    return clip_unit(u)
 
 
 def saltelli_sample(n: int, d: int, seed: int) -> np.ndarray:
@@ -69,6 +83,7 @@ def saltelli_sample(n: int, d: int, seed: int) -> np.ndarray:
     n = check.integer_at_least("n", n, 2)
     if n & (n - 1):
         raise ValueError(f"`n` = {n}: must be a power of two for a Saltelli design.")
-    problem = {"num_vars": d, "names": [f"x{i}" for i in range(d)], "bounds": [[0.0, 1.0]] * d}
-    u = salib_sobol.sample(problem, n, calc_second_order=False, seed=seed)
-    return np.clip(u, _EDGE, 1.0 - _EDGE)
+    u = salib_sobol.sample(
+        problem(f"x{i}" for i in range(d)), n, calc_second_order=False, seed=seed
+    )
+    return clip_unit(u)

@@ -18,6 +18,7 @@ from tolstack import validation as check
 from tolstack.experiment import Experiment
 from tolstack.kernel import layout as L
 from tolstack.kernel.ensemble import integrate
+from tolstack.kernel.layout import STATUS
 from tolstack.train import BACKLASH_MODELS, MESH_MODELS, DriveTrain
 
 _BODY = ("motor", "gear 1", "gear 2", "gear 3", "gear 4", "load")
@@ -51,7 +52,6 @@ METRICS = {
     "force_peak1": (L.FORCE_PEAK1, "N", "peak |stage 1 mesh force|"),
     "force_peak2": (L.FORCE_PEAK2, "N", "peak |stage 2 mesh force|"),
 }
-STATUS = ("ok", "non-finite", "diverged")
 GAP_POSITIONS = {"centred": 0.0, "drive": 1.0, "back": -1.0}
 _MOTOR = {"fixed": L.MOTOR_FIXED, "speed": L.MOTOR_SPEED, "torque": L.MOTOR_TORQUE}
 
@@ -59,26 +59,27 @@ _MOTOR = {"fixed": L.MOTOR_FIXED, "speed": L.MOTOR_SPEED, "torque": L.MOTOR_TORQ
 def simulate(
     train: DriveTrain,
     experiment: Experiment,
-    backlash,
+    half_gaps,
     gap_position="centred",
     dt: float | None = None,
     channels=None,
 ) -> xr.Dataset:
-    """Simulate ``experiment`` on ``train`` for every row of ``backlash``.
+    """Simulate ``experiment`` on ``train`` for every row of ``half_gaps``.
 
     Parameters
     ----------
     train : DriveTrain
         Fields may hold one row per realization (shape ``(n, k)``).
     experiment : Experiment
-    backlash : array_like, shape (n, 2)  [m]
-        Line-of-action half-gaps ``b`` of stage 1 and 2 (``Chain.half_gaps``), >= 0.
+    half_gaps : array_like, shape (n, 2)  [m]
+        Line-of-action half-gaps ``b`` of stage 1 and 2 (``Chain.half_gaps``), >= 0: the
+        dead zone is ``|delta| <= b``, so the backlash along the line of action is ``2 b``.
     gap_position : {"centred", "drive", "back"} or array_like, shape (n, 2) or (2,)
         Initial mesh deflection as a fraction of the half-gap, in [-1, 1]: +1 on the
         drive flank, -1 on the back flank.
     dt : float, optional  [s]
         RK4 step; default ``train.stable_dt()``. Refused beyond the stability limit.
-        It is shortened to divide ``output_dt``.
+        It is shortened to divide ``output_dt`` (:func:`step_for`).
     channels : sequence of str, optional
         Traces to keep (names of :data:`CHANNELS`); default all; ``()`` keeps none.
 
@@ -93,20 +94,20 @@ def simulate(
         raise ValueError(f"`train` = {train!r}: must be a DriveTrain.")
     if not isinstance(experiment, Experiment):
         raise ValueError(f"`experiment` = {experiment!r}: must be an Experiment.")
-    gaps = np.asarray(backlash, dtype=float)
+    gaps = np.asarray(half_gaps, dtype=float)
     if gaps.ndim != 2 or gaps.shape[1] != 2 or gaps.shape[0] < 1:
-        raise ValueError(f"`backlash` = array of shape {gaps.shape}: must have shape (n, 2).")
+        raise ValueError(f"`half_gaps` = array of shape {gaps.shape}: must have shape (n, 2).")
     n = gaps.shape[0]
-    gaps = check.array("backlash", gaps, (n, 2), "non_negative")
+    gaps = check.array("half_gaps", gaps, (n, 2), "non_negative")
     rows = train.realizations
     if rows is not None and rows != n:
-        raise ValueError(f"`train` has {rows} per-realization rows but `backlash` has {n}.")
+        raise ValueError(f"`train` has {rows} per-realization rows but `half_gaps` has {n}.")
     position = _gap_position(gap_position, n)
     names = list(CHANNELS) if channels is None else list(channels)
     for name in names:
         check.one_of("channels", name, tuple(CHANNELS))
 
-    step = _step(train, experiment, dt)
+    step = step_for(train, experiment, dt)
     every = round(experiment.output_dt / step)
     params = train.parameters(n)
     params[:, L.B1 : L.B2 + 1] = gaps
@@ -200,7 +201,10 @@ def _gap_position(value, n):
     return a
 
 
-def _step(train, experiment, dt):
+def step_for(train: DriveTrain, experiment: Experiment, dt: float | None = None) -> float:
+    """The RK4 step [s] that :func:`simulate` runs ``experiment`` with: ``dt`` (default
+    ``train.stable_dt()``), refused beyond the stability limit, then shortened to the
+    next step that divides ``experiment.output_dt``."""
     limit, stable = train.step_limits(experiment.motor_boundary)
     if dt is None:
         dt = stable

@@ -8,12 +8,14 @@ the distribution through :meth:`Deviation.quantile`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import special, stats
 
 from tolstack import validation as check
+from tolstack.sampling import clip_unit
 
 DISTRIBUTIONS = ("normal", "truncated_normal", "uniform", "triangular")
 
@@ -126,3 +128,17 @@ class Deviation:
             return self.lower + self.band * u
         mode = (self.process_mean - self.lower) / self.band
         return stats.triang.ppf(u, mode, loc=self.lower, scale=self.band)
+
+
+def quantiles(deviations: Sequence[Deviation], u) -> np.ndarray:
+    """The one map from a sampling plan to deviations: column ``i`` of ``u`` (shape
+    (n, d), probabilities) through the inverse CDF of ``deviations[i]``, after clipping
+    ``u`` into the open unit cube (:func:`tolstack.sampling.clip_unit`).
+
+    Returns an array of shape (n, d) in the deviations' units (µm, or % of nominal for a
+    study's physical parameters).
+    """
+    u = clip_unit(u)
+    if u.ndim != 2 or u.shape[1] != len(deviations):
+        raise ValueError(f"`u` = array of shape {u.shape}: must have shape (n, {len(deviations)}).")
+    return np.column_stack([d.quantile(u[:, i]) for i, d in enumerate(deviations)])

@@ -5,16 +5,16 @@ its linearised matrices, natural frequencies and the stable RK4 step (MODEL.md Â
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg
 
-from tolstack import reference as ref
 from tolstack import validation as check
 from tolstack.kernel import layout as L
-from tolstack.kernel.mesh import fourier_coefficients
+from tolstack.kernel.mesh import fourier_coefficients, mean_stiffness
 
 MESH_MODELS = {
     "rectangular": L.MESH_RECTANGULAR,
@@ -31,23 +31,30 @@ STABILITY_RADIUS = 2.6  # |lambda dt| of classical RK4 near the imaginary axis (
 SAFETY_FACTOR = 0.5  # fraction of the stability limit used by stable_dt
 MIN_STEPS_PER_PERIOD = 6  # steps per period of the highest mode, at least
 
-# field name -> (number of values, rule, first kernel index)
+FRICTION_SMOOTHING_SPEED = 1e-3  # rad/s, default w_s of the smoothed Coulomb friction
+
+_GEARS = ("gear1", "gear2", "gear3", "gear4")
+_SHAFTS = ("motor", "gear1", "gear2", "gear3", "gear4", "load")
+_STAGES = ("stage1", "stage2")
+# field name -> (the elements it has a value for, rule, first kernel index)
 _VECTOR_FIELDS = {
-    "inertia": (6, "positive", L.J0),
-    "mass": (4, "positive", L.M1),
-    "base_radius": (4, "positive", L.RB1),
-    "shaft_stiffness": (3, "positive", L.K1),
-    "shaft_damping": (3, "non_negative", L.C1),
-    "bearing_stiffness": (4, "positive", L.KY1),
-    "bearing_damping": (4, "non_negative", L.CY1),
-    "mesh_stiffness_single": (2, "positive", L.KS1),
-    "mesh_stiffness_double": (2, "positive", L.KD1),
-    "contact_ratio": (2, "positive", None),
-    "mesh_damping_ratio": (2, "non_negative", None),
-    "pinion_teeth": (2, "positive", L.ZP1),
-    "viscous_friction": (6, "non_negative", L.CV0),
-    "coulomb_friction": (6, "non_negative", L.TC0),
+    "inertia": (_SHAFTS, "positive", L.J0),
+    "mass": (_GEARS, "positive", L.M1),
+    "base_radius": (_GEARS, "positive", L.RB1),
+    "shaft_stiffness": (("shaft1", "shaft2", "shaft3"), "positive", L.K1),
+    "shaft_damping": (("shaft1", "shaft2", "shaft3"), "non_negative", L.C1),
+    "bearing_stiffness": (_GEARS, "positive", L.KY1),
+    "bearing_damping": (_GEARS, "non_negative", L.CY1),
+    "mesh_stiffness_single": (_STAGES, "positive", L.KS1),
+    "mesh_stiffness_double": (_STAGES, "positive", L.KD1),
+    "contact_ratio": (_STAGES, "positive", None),
+    "mesh_damping_ratio": (_STAGES, "non_negative", None),
+    "pinion_teeth": (_STAGES, "positive", L.ZP1),
+    "viscous_friction": (_SHAFTS, "non_negative", L.CV0),
+    "coulomb_friction": (_SHAFTS, "non_negative", L.TC0),
 }
+# the physical parameters a study can sample, with the names of their elements
+ELEMENTS = {name: spec[0] for name, spec in _VECTOR_FIELDS.items() if name != "pinion_teeth"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,14 +112,15 @@ class DriveTrain:
     pinion_teeth: np.ndarray
     viscous_friction: np.ndarray
     coulomb_friction: np.ndarray
-    friction_smoothing_speed: float = ref.FRICTION_SMOOTHING_SPEED
+    friction_smoothing_speed: float = FRICTION_SMOOTHING_SPEED
     mesh_stiffness_model: str = "rectangular"
     fourier_harmonics: int = 20
     backlash_model: str = "dead_zone"
     mesh_damping: np.ndarray | None = None
 
     def __post_init__(self):
-        for name, (k, rule, _) in _VECTOR_FIELDS.items():
+        for name, (elements, rule, _) in _VECTOR_FIELDS.items():
+            k = len(elements)
             value = np.asarray(getattr(self, name), dtype=float)
             if value.ndim not in (1, 2) or value.shape[-1] != k:
                 raise ValueError(
@@ -170,8 +178,9 @@ class DriveTrain:
         mean mesh stiffness and the equivalent mass of each pair.
         """
         p = np.zeros((n, L.NPARAM))
-        for name, (k, _, first) in _VECTOR_FIELDS.items():
+        for name, (elements, _, first) in _VECTOR_FIELDS.items():
             if first is not None:
+                k = len(elements)
                 p[:, first : first + k] = np.broadcast_to(getattr(self, name), (n, k))
         p[:, L.SHARE1 : L.SHARE2 + 1] = np.broadcast_to(self.contact_ratio - 1.0, (n, 2))
         p[:, L.WS] = self.friction_smoothing_speed
@@ -179,7 +188,7 @@ class DriveTrain:
         for s, (jp, jw, rp, rw) in enumerate(
             ((L.J1, L.J2, L.RB1, L.RB2), (L.J3, L.J4, L.RB3, L.RB4))
         ):
-            k_mean = p[:, L.KS1 + s] + p[:, L.SHARE1 + s] * (p[:, L.KD1 + s] - p[:, L.KS1 + s])
+            k_mean = mean_stiffness(p[:, L.KS1 + s], p[:, L.KD1 + s], p[:, L.SHARE1 + s])
             m_e = 1.0 / (p[:, rp] ** 2 / p[:, jp] + p[:, rw] ** 2 / p[:, jw])
             p[:, L.CT1 + s] = 2.0 * zeta[:, s] * np.sqrt(k_mean * m_e)
         if self.mesh_damping is not None:
@@ -196,12 +205,18 @@ class DriveTrain:
         ``motor="fixed"`` holds ``theta0`` (fixed or speed-driven motor, 9 modes);
         ``"free"`` includes the motor inertia (10 modes, one of them rigid-body at 0).
         """
-        rows = [_natural_frequencies(p, self, motor) for p in self._rows()]
+        rows = [_natural_frequencies(p, self._models, motor) for p in self._rows()]
         return rows[0] if self.realizations is None else np.array(rows)
 
+    @property
+    def _models(self) -> tuple[str, int]:
+        """The switches the linearised matrices depend on besides the parameter rows."""
+        return self.mesh_stiffness_model, self.fourier_harmonics
+
     def step_limits(self, motor: str = "fixed") -> tuple[float, float]:
-        """``(stability_limit, stable_dt)`` [s] from one eigen-solve per distinct row."""
-        rows = [_eigen_limits(p, self, motor) for p in _unique(self)]
+        """``(stability_limit, stable_dt)`` [s]: one eigen-solve per distinct parameter
+        row, remembered for the rest of the process (a study's chunks reuse its rows)."""
+        rows = [_eigen_limits(p.tobytes(), *self._models, motor) for p in _unique(self)]
         limit = min(lim for lim, _ in rows)
         dt = min(
             min(SAFETY_FACTOR * lim, 2.0 * math.pi / (MIN_STEPS_PER_PERIOD * omega))
@@ -228,28 +243,28 @@ class DriveTrain:
         """
         if self.realizations is not None:
             raise ValueError("`matrices`: the train has per-realization rows; use one row.")
-        return _matrices(self._rows()[0], self, motor, mesh)
+        return _matrices(self._rows()[0], self._models, motor, mesh)
 
 
 def _unique(train: DriveTrain) -> np.ndarray:
     return np.unique(train._rows(), axis=0)
 
 
-def _mesh_stiffness(p, s, train, mesh):
+def _mesh_stiffness(p, s, models, mesh):
     ks, kd, share = p[L.KS1 + s], p[L.KD1 + s], p[L.SHARE1 + s]
-    mean = ks + share * (kd - ks)
-    if mesh == "mean" or train.mesh_stiffness_model == "constant":
+    mean = mean_stiffness(ks, kd, share)
+    model, harmonics = models
+    if mesh == "mean" or model == "constant":
         return mean
-    if train.mesh_stiffness_model == "rectangular":
+    if model == "rectangular":
         return kd
-    harmonics = train.fourier_harmonics
     a, b = fourier_coefficients(ks, kd, share, harmonics)
     phase = np.linspace(0.0, 2.0 * math.pi, 4001)[:, None]
     m = np.arange(1, harmonics + 1)
     return (mean + (a * np.cos(m * phase) + b * np.sin(m * phase)).sum(axis=1)).max()
 
 
-def _matrices(p, train, motor, mesh):
+def _matrices(p, models, motor, mesh):
     check.one_of("motor", motor, ("fixed", "free"))
     check.one_of("mesh", mesh, ("stiffest", "mean"))
     n = L.NDOF
@@ -274,15 +289,15 @@ def _matrices(p, train, motor, mesh):
     ):
         g = np.zeros(n)
         g[tp], g[tw], g[yp], g[yw] = p[rp], -p[rw], -1.0, 1.0
-        K += _mesh_stiffness(p, s, train, mesh) * np.outer(g, g)
+        K += _mesh_stiffness(p, s, models, mesh) * np.outer(g, g)
         C += p[L.CT1 + s] * np.outer(g, g)
     C[:6, :6] += np.diag(p[L.CV0 : L.CV0 + 6] + p[L.TC0 : L.TC0 + 6] / p[L.WS])
     keep = slice(1, None) if motor == "fixed" else slice(None)
     return M[keep, keep], C[keep, keep], K[keep, keep]
 
 
-def _natural_frequencies(p, train, motor):
-    M, _, K = _matrices(p, train, motor, "stiffest")
+def _natural_frequencies(p, models, motor):
+    M, _, K = _matrices(p, models, motor, "stiffest")
     return _angular_frequencies(M, K) / (2.0 * math.pi)
 
 
@@ -291,44 +306,14 @@ def _angular_frequencies(M, K):
     return np.sqrt(np.clip(linalg.eigh(K, M, eigvals_only=True), 0.0, None))
 
 
-def _eigen_limits(p, train, motor):
-    """``(2.6 / max|lambda|, highest undamped angular frequency)`` of one parameter row."""
-    M, C, K = _matrices(p, train, motor, "stiffest")
+@functools.lru_cache(maxsize=4096)
+def _eigen_limits(row: bytes, mesh_model: str, harmonics: int, motor: str):
+    """``(2.6 / max|lambda|, highest undamped angular frequency)`` of one parameter row
+    (its bytes, so that the result can be remembered)."""
+    p = np.frombuffer(row)
+    M, C, K = _matrices(p, (mesh_model, harmonics), motor, "stiffest")
     n = M.shape[0]
     minv = np.diag(1.0 / np.diag(M))
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ C]])
     lam = np.abs(linalg.eigvals(A)).max()
     return STABILITY_RADIUS / lam, _angular_frequencies(M, K).max()
-
-
-def reference_drive() -> DriveTrain:
-    """The reference drive of :mod:`tolstack.reference` as a dynamic system."""
-    chain = ref.reference_chain()
-    masses, gear_inertias = ref.gear_disks(chain)
-    inertia = np.r_[ref.MOTOR_INERTIA, gear_inertias, ref.LOAD_INERTIA]
-    base_radius = np.array([r * 1e-3 for s in chain.stages for r in s.base_radii])
-    shafts = np.array(ref.shaft_stiffnesses())
-    ends = ((0, 1), (2, 3), (4, 5))
-    j_eff = np.array([inertia[a] * inertia[b] / (inertia[a] + inertia[b]) for a, b in ends])
-    zeta = np.array([ref.SHAFT_DAMPING_RATIO, ref.SHAFT_DAMPING_RATIO, ref.COUPLING_DAMPING_RATIO])
-    j_eff[2] = inertia[5]  # the coupling's damping is set on the load's mode
-    bearing = np.full(4, ref.BEARING_STIFFNESS)
-    width = np.array(ref.FACE_WIDTHS)
-    friction_c = np.zeros(6)
-    friction_c[5] = ref.LOAD_COULOMB_FRICTION
-    return DriveTrain(
-        inertia=inertia,
-        mass=np.array(masses),
-        base_radius=base_radius,
-        shaft_stiffness=shafts,
-        shaft_damping=2.0 * zeta * np.sqrt(shafts * j_eff),
-        bearing_stiffness=bearing,
-        bearing_damping=2.0 * ref.BEARING_DAMPING_RATIO * np.sqrt(bearing * np.array(masses)),
-        mesh_stiffness_single=ref.SINGLE_TOOTH_STIFFNESS * width,
-        mesh_stiffness_double=ref.DOUBLE_CONTACT_STIFFNESS * width,
-        contact_ratio=np.array([s.contact_ratio for s in chain.stages]),
-        mesh_damping_ratio=np.full(2, ref.MESH_DAMPING_RATIO),
-        pinion_teeth=np.array([float(s.teeth[0]) for s in chain.stages]),
-        viscous_friction=np.zeros(6),
-        coulomb_friction=friction_c,
-    )

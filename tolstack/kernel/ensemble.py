@@ -43,19 +43,24 @@ from tolstack.kernel.mesh import (
 LANES = 16  # realizations side by side (the row stride of the workspace)
 
 # workspace rows (each LANES wide)
-X = 0  # state (20 rows)
-XS = X + L.NSTATE  # stage input
-K = XS + L.NSTATE  # stage derivative
-ACC = K + L.NSTATE  # k1 + 2 k2 + 2 k3 + k4
-AUX = ACC + L.NSTATE  # delta1, delta2, F1, F2, contact1, contact2 of the stage
+STATE = 0  # state (20 rows)
+STAGE_INPUT = STATE + L.NSTATE  # state at which the current RK4 stage is evaluated
+SLOPE = STAGE_INPUT + L.NSTATE  # dX/dt at the stage input (the stage's k)
+SLOPE_SUM = SLOPE + L.NSTATE  # weighted sum of the stages' slopes so far
+AUX = SLOPE_SUM + L.NSTATE  # delta1, delta2, F1, F2, contact1, contact2 of the stage
 P = AUX + 6  # parameters (NPARAM rows)
 R = P + L.NPARAM  # reciprocal inertias J0..J5 and masses m1..m4
-M = R + L.NDOF  # running metrics
-PREV = M + L.NMETRIC  # contact state at the previous step, per mesh
+METRIC = R + L.NDOF  # running metrics
+PREV = METRIC + L.NMETRIC  # contact state at the previous step, per mesh
 RATE = PREV + 2  # mesh deflection rates
 STIFF = RATE + 2  # mesh stiffness
 FOURIER = STIFF + 2  # a1, b1, a2, b2 Fourier coefficients (4 x n_harmonics rows)
 OPTIONS = {"error_model": "numpy", "cache": True}
+
+# The classical RK4 tableau as data. Its only non-zero a_ij are a_21, a_32, a_43, equal
+# to the nodes c_2..c_4: stage s + 1 starts from STATE + RK4_A[s] dt k_s at t + RK4_A[s] dt.
+RK4_A = (0.5, 0.5, 1.0)
+RK4_B = (1.0, 2.0, 2.0, 1.0)  # the weights b_1..b_4 times 6
 
 
 @njit(inline="always", **OPTIONS)
@@ -74,7 +79,7 @@ def _workspace(x0, params, lo, n_harmonics):
     for ln in range(LANES):
         r = min(lo + ln, n - 1)
         for s in range(L.NSTATE):
-            W[_at(X + s, ln)] = x0[r, s]
+            W[_at(STATE + s, ln)] = x0[r, s]
         for i in range(L.NPARAM):
             W[_at(P + i, ln)] = params[r, i]
         for i in range(6):
@@ -98,12 +103,12 @@ def _deflections(W):
         ):
             rb_p, rb_w = W[_at(P + rp, ln)], W[_at(P + rw, ln)]
             W[_at(AUX + s, ln)] = (
-                rb_p * W[_at(XS + tp, ln)]
-                - rb_w * W[_at(XS + tw, ln)]
-                - W[_at(XS + yp, ln)]
-                + W[_at(XS + yp + 1, ln)]
+                rb_p * W[_at(STAGE_INPUT + tp, ln)]
+                - rb_w * W[_at(STAGE_INPUT + tw, ln)]
+                - W[_at(STAGE_INPUT + yp, ln)]
+                + W[_at(STAGE_INPUT + yp + 1, ln)]
             )
-            v = XS + L.NDOF
+            v = STAGE_INPUT + L.NDOF
             W[_at(RATE + s, ln)] = (
                 rb_p * W[_at(v + tp, ln)]
                 - rb_w * W[_at(v + tw, ln)]
@@ -130,7 +135,7 @@ def _stiffness(W, model, n_harmonics):
         for s, tp in enumerate((L.TH1, L.TH3)):
             first = FOURIER + 2 * s * n_harmonics
             for ln in range(LANES):
-                phase = W[_at(P + L.ZP1 + s, ln)] * W[_at(XS + tp, ln)]
+                phase = W[_at(P + L.ZP1 + s, ln)] * W[_at(STAGE_INPUT + tp, ln)]
                 k = W[_at(STIFF + s, ln)]
                 for m in range(n_harmonics):
                     k += W[_at(first + m, ln)] * math.cos((m + 1) * phase)
@@ -140,7 +145,7 @@ def _stiffness(W, model, n_harmonics):
 
 @njit(inline="always", **OPTIONS)
 def _rectangular(W, s, zp, tp, ks, kd, share, ln):
-    phase = W[_at(P + zp, ln)] * W[_at(XS + tp, ln)]
+    phase = W[_at(P + zp, ln)] * W[_at(STAGE_INPUT + tp, ln)]
     k_s, k_d, sh = W[_at(P + ks, ln)], W[_at(P + kd, ln)], W[_at(P + share, ln)]
     W[_at(STIFF + s, ln)] = rectangular_stiffness(phase, k_s, k_d, sh)
 
@@ -163,7 +168,7 @@ def _forces(W, model):
                 delta, rate, k = W[_at(AUX + s, ln)], W[_at(RATE + s, ln)], W[_at(STIFF + s, ln)]
                 idle = 2.0 * W[_at(P + gp, ln)] / W[_at(P + rp, ln)]
                 f, contact = idle_angle_force(
-                    delta, rate, k, W[_at(P + ct, ln)], W[_at(XS + tp, ln)], idle
+                    delta, rate, k, W[_at(P + ct, ln)], W[_at(STAGE_INPUT + tp, ln)], idle
                 )
                 W[_at(AUX + 2 + s, ln)], W[_at(AUX + 4 + s, ln)] = f, contact
         else:
@@ -175,21 +180,29 @@ def _forces(W, model):
 
 @njit(**OPTIONS)
 def rhs(W, load_torque, motor_torque, mesh_model, n_harmonics, backlash_model, motor_mode, coulomb):
-    """Write ``dX/dt`` of the stage input (rows ``XS``) into rows ``K`` and the mesh
+    """Write ``dX/dt`` at the stage input (rows ``STAGE_INPUT``) into rows ``SLOPE`` and the mesh
     state ``delta1, delta2, F1, F2, contact1, contact2`` into rows ``AUX``;
     ``load_torque``, ``motor_torque`` [N m] are the stage's excitation values,
     ``coulomb`` whether any lane has Coulomb friction on each shaft."""
     for i in range(L.NDOF):
         for ln in range(LANES):
-            W[_at(K + i, ln)] = W[_at(XS + L.NDOF + i, ln)]
+            W[_at(SLOPE + i, ln)] = W[_at(STAGE_INPUT + L.NDOF + i, ln)]
     _deflections(W)
     _stiffness(W, mesh_model, n_harmonics)
     _forces(W, backlash_model)
     torque_motor = motor_mode == L.MOTOR_TORQUE
-    v = XS + L.NDOF
+    v = STAGE_INPUT + L.NDOF
     for ln in range(LANES):
-        th0, th1, th2 = W[_at(XS, ln)], W[_at(XS + 1, ln)], W[_at(XS + 2, ln)]
-        th3, th4, th5 = W[_at(XS + 3, ln)], W[_at(XS + 4, ln)], W[_at(XS + 5, ln)]
+        th0, th1, th2 = (
+            W[_at(STAGE_INPUT, ln)],
+            W[_at(STAGE_INPUT + 1, ln)],
+            W[_at(STAGE_INPUT + 2, ln)],
+        )
+        th3, th4, th5 = (
+            W[_at(STAGE_INPUT + 3, ln)],
+            W[_at(STAGE_INPUT + 4, ln)],
+            W[_at(STAGE_INPUT + 5, ln)],
+        )
         w0, w1, w2 = W[_at(v, ln)], W[_at(v + 1, ln)], W[_at(v + 2, ln)]
         w3, w4, w5 = W[_at(v + 3, ln)], W[_at(v + 4, ln)], W[_at(v + 5, ln)]
         f1, f2 = W[_at(AUX + 2, ln)], W[_at(AUX + 3, ln)]
@@ -198,26 +211,26 @@ def rhs(W, load_torque, motor_torque, mesh_model, n_harmonics, backlash_model, m
         t45 = W[_at(P + L.K3, ln)] * (th4 - th5) + W[_at(P + L.C3, ln)] * (w4 - w5)
         tf0 = W[_at(P + L.CV0, ln)] * w0
         motor = (motor_torque - t01 - tf0) * W[_at(R, ln)]
-        W[_at(K + 10, ln)] = motor if torque_motor else 0.0
-        W[_at(K + 11, ln)] = (
+        W[_at(SLOPE + 10, ln)] = motor if torque_motor else 0.0
+        W[_at(SLOPE + 11, ln)] = (
             t01 - W[_at(P + L.RB1, ln)] * f1 - W[_at(P + L.CV0 + 1, ln)] * w1
         ) * W[_at(R + 1, ln)]
-        W[_at(K + 12, ln)] = (
+        W[_at(SLOPE + 12, ln)] = (
             -t23 + W[_at(P + L.RB2, ln)] * f1 - W[_at(P + L.CV0 + 2, ln)] * w2
         ) * W[_at(R + 2, ln)]
-        W[_at(K + 13, ln)] = (
+        W[_at(SLOPE + 13, ln)] = (
             t23 - W[_at(P + L.RB3, ln)] * f2 - W[_at(P + L.CV0 + 3, ln)] * w3
         ) * W[_at(R + 3, ln)]
-        W[_at(K + 14, ln)] = (
+        W[_at(SLOPE + 14, ln)] = (
             -t45 + W[_at(P + L.RB4, ln)] * f2 - W[_at(P + L.CV0 + 4, ln)] * w4
         ) * W[_at(R + 4, ln)]
-        W[_at(K + 15, ln)] = (t45 - load_torque - W[_at(P + L.CV0 + 5, ln)] * w5) * W[
+        W[_at(SLOPE + 15, ln)] = (t45 - load_torque - W[_at(P + L.CV0 + 5, ln)] * w5) * W[
             _at(R + 5, ln)
         ]
         for g, sign in ((0, 1.0), (1, -1.0), (2, 1.0), (3, -1.0)):
             f = f1 if g < 2 else f2
-            W[_at(K + 16 + g, ln)] = (
-                -W[_at(P + L.KY1 + g, ln)] * W[_at(XS + L.Y1 + g, ln)]
+            W[_at(SLOPE + 16 + g, ln)] = (
+                -W[_at(P + L.KY1 + g, ln)] * W[_at(STAGE_INPUT + L.Y1 + g, ln)]
                 - W[_at(P + L.CY1 + g, ln)] * W[_at(v + L.Y1 + g, ln)]
                 + sign * f
             ) * W[_at(R + 6 + g, ln)]
@@ -225,28 +238,68 @@ def rhs(W, load_torque, motor_torque, mesh_model, n_harmonics, backlash_model, m
         if coulomb[i]:
             for ln in range(LANES):
                 w = W[_at(v + i, ln)]
-                W[_at(K + L.NDOF + i, ln)] -= (
+                W[_at(SLOPE + L.NDOF + i, ln)] -= (
                     W[_at(P + L.TC0 + i, ln)] * tanh(w / W[_at(P + L.WS, ln)]) * W[_at(R + i, ln)]
                 )
 
 
 @njit(**OPTIONS)
-def _stage(W, h, weight):
-    """After a stage: ``ACC += weight K`` (``ACC = K`` for weight 0) and the next stage
-    input ``XS = X + h K``; one flat loop over all rows and lanes."""
+def _stage(W, h, weight, first):
+    """After a stage: ``SLOPE_SUM += weight * SLOPE`` (``SLOPE_SUM = SLOPE`` for the first
+    stage, whose weight is 1) and the next stage input ``STAGE_INPUT = STATE + h SLOPE``;
+    one flat loop over all rows and lanes."""
     for j in range(L.NSTATE * LANES):
-        k = W[K * LANES + j]
-        W[ACC * LANES + j] = k if weight == 0.0 else W[ACC * LANES + j] + weight * k
-        W[XS * LANES + j] = W[X * LANES + j] + h * k
+        k = W[SLOPE * LANES + j]
+        W[SLOPE_SUM * LANES + j] = k if first else W[SLOPE_SUM * LANES + j] + weight * k
+        W[STAGE_INPUT * LANES + j] = W[STATE * LANES + j] + h * k
 
 
 @njit(**OPTIONS)
 def _advance(W, sixth):
-    """``X += dt/6 (k1 + 2 k2 + 2 k3 + k4)`` and ``XS = X`` for the next step."""
+    """``STATE += dt/6 (SLOPE_SUM + b_4 k_4)`` and ``STAGE_INPUT = STATE`` for the next step."""
     for j in range(L.NSTATE * LANES):
-        x = W[X * LANES + j] + sixth * (W[ACC * LANES + j] + W[K * LANES + j])
-        W[X * LANES + j] = x
-        W[XS * LANES + j] = x
+        x = W[STATE * LANES + j] + sixth * (
+            W[SLOPE_SUM * LANES + j] + RK4_B[3] * W[SLOPE * LANES + j]
+        )
+        W[STATE * LANES + j] = x
+        W[STAGE_INPUT * LANES + j] = x
+
+
+@njit(**OPTIONS)
+def _rk4_step(
+    W,
+    t,
+    dt,
+    mesh_model,
+    n_harmonics,
+    backlash_model,
+    motor_mode,
+    motor_const,
+    motor_steps,
+    load_const,
+    load_steps,
+    coulomb,
+):
+    """One classical RK4 step of ``dt`` [s] from ``t``, the first slope ``k_1`` being
+    already in rows ``SLOPE`` (the right-hand side at the state, evaluated for the outputs).
+
+    Stage ``s + 1`` is evaluated at ``STATE + RK4_A[s] dt k_s`` and ``t + RK4_A[s] dt``;
+    then ``STATE += dt/6 sum_s RK4_B[s] k_s``.
+    """
+    for s in range(3):
+        h = RK4_A[s] * dt
+        _stage(W, h, RK4_B[s], s == 0)
+        rhs(
+            W,
+            step_sum(t + h, load_const, load_steps),
+            step_sum(t + h, motor_const, motor_steps),
+            mesh_model,
+            n_harmonics,
+            backlash_model,
+            motor_mode,
+            coulomb,
+        )
+    _advance(W, dt / 6.0)
 
 
 @njit(**OPTIONS)
@@ -278,10 +331,8 @@ def _chunk(
         for ln in range(LANES):
             coulomb[i] |= W[_at(P + L.TC0 + i, ln)] != 0.0
     for j in range(L.NSTATE * LANES):
-        W[XS * LANES + j] = W[X * LANES + j]
+        W[STAGE_INPUT * LANES + j] = W[STATE * LANES + j]
     failed = np.zeros(LANES, dtype=np.int8)
-    half = 0.5 * dt
-    sixth = dt / 6.0
     for i in range(n_steps + 1):
         t = i * dt
         rhs(
@@ -299,35 +350,27 @@ def _chunk(
             _output(W, failed, channels, out, lo, width, i // every)
         if i == n_steps:
             break
-        _stage(W, half, 0.0)
-        torque_half = step_sum(t + half, load_const, load_steps)
-        motor_half = step_sum(t + half, motor_const, motor_steps)
-        rhs(
-            W, torque_half, motor_half, mesh_model, n_harmonics, backlash_model, motor_mode, coulomb
-        )
-        _stage(W, half, 2.0)
-        rhs(
-            W, torque_half, motor_half, mesh_model, n_harmonics, backlash_model, motor_mode, coulomb
-        )
-        _stage(W, dt, 2.0)
-        rhs(
+        _rk4_step(
             W,
-            step_sum(t + dt, load_const, load_steps),
-            step_sum(t + dt, motor_const, motor_steps),
+            t,
+            dt,
             mesh_model,
             n_harmonics,
             backlash_model,
             motor_mode,
+            motor_const,
+            motor_steps,
+            load_const,
+            load_steps,
             coulomb,
         )
-        _advance(W, sixth)
     for ln in range(width):
         status[lo + ln] = failed[ln]
         for k in range(L.NMETRIC):
-            metrics[lo + ln, k] = np.nan if failed[ln] else W[_at(M + k, ln)]
+            metrics[lo + ln, k] = np.nan if failed[ln] else W[_at(METRIC + k, ln)]
         if not failed[ln]:
             for k in (L.DTE_RMS1, L.DTE_RMS2):
-                metrics[lo + ln, k] = math.sqrt(W[_at(M + k, ln)] / (n_steps + 1))
+                metrics[lo + ln, k] = math.sqrt(W[_at(METRIC + k, ln)] / (n_steps + 1))
 
 
 @njit(**OPTIONS)
@@ -342,7 +385,7 @@ def _output(W, failed, channels, out, lo, width, k):
         if failed[ln] == L.OK:
             total = 0.0
             for s in range(L.NSTATE):
-                total += W[_at(X + s, ln)]
+                total += W[_at(STATE + s, ln)]
             if not math.isfinite(total):
                 failed[ln] = L.NON_FINITE
             elif (
@@ -353,23 +396,23 @@ def _output(W, failed, channels, out, lo, width, k):
         for j in range(channels.shape[0]):
             out[lo + ln, j, k] = np.nan if failed[ln] else W[_at(_row(channels[j]), ln)]
     for j in range(L.NSTATE * LANES):
-        if abs(W[X * LANES + j]) < L.TINY:
-            W[X * LANES + j] = 0.0
-            W[XS * LANES + j] = 0.0
+        if abs(W[STATE * LANES + j]) < L.TINY:
+            W[STATE * LANES + j] = 0.0
+            W[STAGE_INPUT * LANES + j] = 0.0
 
 
 @njit(**OPTIONS)
 def _row(c):
-    """Workspace row of output channel ``c`` at an output step (state rows ``X``,
+    """Workspace row of output channel ``c`` at an output step (state rows ``STATE``,
     mesh rows ``AUX``)."""
     if c < L.CH_SPEED:
-        return X + c
+        return STATE + c
     if c < L.CH_Y:
-        return X + L.NDOF + c - L.CH_SPEED
+        return STATE + L.NDOF + c - L.CH_SPEED
     if c < L.CH_YDOT:
-        return X + L.Y1 + c - L.CH_Y
+        return STATE + L.Y1 + c - L.CH_Y
     if c < L.CH_DELTA1:
-        return X + L.NDOF + L.Y1 + c - L.CH_YDOT
+        return STATE + L.NDOF + L.Y1 + c - L.CH_YDOT
     return AUX + c - L.CH_DELTA1
 
 
@@ -380,17 +423,21 @@ def _accumulate(W, i):
         d1, d2 = W[_at(AUX, ln)], W[_at(AUX + 1, ln)]
         s1, s2 = W[_at(AUX + 4, ln)], W[_at(AUX + 5, ln)]
         p1, p2 = W[_at(PREV, ln)], W[_at(PREV + 1, ln)]
-        W[_at(M + L.DTE_PEAK1, ln)] = max(W[_at(M + L.DTE_PEAK1, ln)], abs(d1))
-        W[_at(M + L.DTE_PEAK2, ln)] = max(W[_at(M + L.DTE_PEAK2, ln)], abs(d2))
-        W[_at(M + L.DTE_RMS1, ln)] += d1 * d1
-        W[_at(M + L.DTE_RMS2, ln)] += d2 * d2
-        W[_at(M + L.FORCE_PEAK1, ln)] = max(W[_at(M + L.FORCE_PEAK1, ln)], abs(W[_at(AUX + 2, ln)]))
-        W[_at(M + L.FORCE_PEAK2, ln)] = max(W[_at(M + L.FORCE_PEAK2, ln)], abs(W[_at(AUX + 3, ln)]))
+        W[_at(METRIC + L.DTE_PEAK1, ln)] = max(W[_at(METRIC + L.DTE_PEAK1, ln)], abs(d1))
+        W[_at(METRIC + L.DTE_PEAK2, ln)] = max(W[_at(METRIC + L.DTE_PEAK2, ln)], abs(d2))
+        W[_at(METRIC + L.DTE_RMS1, ln)] += d1 * d1
+        W[_at(METRIC + L.DTE_RMS2, ln)] += d2 * d2
+        W[_at(METRIC + L.FORCE_PEAK1, ln)] = max(
+            W[_at(METRIC + L.FORCE_PEAK1, ln)], abs(W[_at(AUX + 2, ln)])
+        )
+        W[_at(METRIC + L.FORCE_PEAK2, ln)] = max(
+            W[_at(METRIC + L.FORCE_PEAK2, ln)], abs(W[_at(AUX + 3, ln)])
+        )
         later = 1.0 if i > 0 else 0.0
-        W[_at(M + L.LOSSES1, ln)] += later * (1.0 if p1 != 0.0 and s1 == 0.0 else 0.0)
-        W[_at(M + L.IMPACTS1, ln)] += later * (1.0 if p1 == 0.0 and s1 != 0.0 else 0.0)
-        W[_at(M + L.LOSSES2, ln)] += later * (1.0 if p2 != 0.0 and s2 == 0.0 else 0.0)
-        W[_at(M + L.IMPACTS2, ln)] += later * (1.0 if p2 == 0.0 and s2 != 0.0 else 0.0)
+        W[_at(METRIC + L.LOSSES1, ln)] += later * (1.0 if p1 != 0.0 and s1 == 0.0 else 0.0)
+        W[_at(METRIC + L.IMPACTS1, ln)] += later * (1.0 if p1 == 0.0 and s1 != 0.0 else 0.0)
+        W[_at(METRIC + L.LOSSES2, ln)] += later * (1.0 if p2 != 0.0 and s2 == 0.0 else 0.0)
+        W[_at(METRIC + L.IMPACTS2, ln)] += later * (1.0 if p2 == 0.0 and s2 != 0.0 else 0.0)
         W[_at(PREV, ln)] = s1
         W[_at(PREV + 1, ln)] = s2
 

@@ -1,0 +1,60 @@
+"""The package's layering: the kernel imports only numba, numpy, math and itself, and
+the dynamics and the results format load no more of the package than they need."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import tolstack
+
+KERNEL = Path(tolstack.__file__).parent / "kernel"
+ALLOWED = {"numba", "numpy", "math"}
+
+
+def imported_modules(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            names.add("." * node.level + (node.module or ""))
+    return names
+
+
+@pytest.mark.parametrize("path", sorted(KERNEL.glob("*.py")), ids=lambda p: p.name)
+def test_kernel_imports_only_numba_numpy_math_and_itself(path):
+    for name in imported_modules(path):
+        top = name.split(".")[0]
+        assert top in ALLOWED or name.startswith(("tolstack.kernel", ".")), (path.name, name)
+
+
+def test_the_check_sees_a_forbidden_import(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("import math\nfrom tolstack.results import CASE\nimport pandas as pd\n")
+    assert imported_modules(bad) == {"math", "tolstack.results", "pandas"}
+
+
+@pytest.mark.parametrize(
+    "module, absent",
+    [
+        ("tolstack.simulate", "SALib"),
+        ("tolstack.train", "SALib"),
+        ("tolstack.results", "numba"),
+    ],
+)
+def test_importing_a_part_does_not_load_the_rest(module, absent):
+    code = f"import {module}, sys; print({absent!r} in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_an_exported_function_wins_over_its_module():
+    code = (
+        "import tolstack.simulate, tolstack.return_difference, tolstack as ts; "
+        "print(callable(ts.simulate), callable(ts.return_difference))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True"]
