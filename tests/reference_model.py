@@ -1,4 +1,4 @@
-"""An independent, plain-numpy statement of the equations of MODEL.md §2 (paper eqs. 1-8),
+"""An independent, plain-numpy statement of the equations of docs/model.md §2 (paper eqs. 1-8),
 written from the specification and not from the kernel, for cross-checks.
 
 Parameters come as a dict of named SI values so that no kernel index layout is used.

@@ -5,6 +5,7 @@ import math
 
 import numba
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import integrate, linalg
 
@@ -161,16 +162,23 @@ def test_constant_load_torque_on_fixed_motor_settles_to_static_deflection():
     np.testing.assert_allclose(final[1:], q[1:6], rtol=1e-5)
 
 
-def test_zero_backlash_reproduces_the_linear_model_exactly():
+def test_zero_backlash_reproduces_the_linear_model():
+    # b = 0 is the linear mesh except at the single point delta = 0, which is gap (no
+    # mesh damping): the run starts there, so the two differ only by the damping of
+    # the first RK4 stages, at round-off level
     exp = ts.TorquePulse(duration=0.05, output_dt=1e-4, off=(0.02, 0.021))
     dead = ts.simulate(ts.reference_drive(), exp, np.zeros((1, 2)))
     linear = ts.simulate(ts.reference_drive().replace(backlash_model="none"), exp, np.zeros((1, 2)))
     for c in ("theta5", "delta1", "delta2", "force2", "y3"):
-        np.testing.assert_array_equal(dead[c].values, linear[c].values)
+        scale = np.abs(linear[c].values).max()
+        np.testing.assert_allclose(dead[c].values, linear[c].values, rtol=0, atol=1e-12 * scale)
 
 
 def test_nonlinear_run_with_backlash_agrees_with_dop853():
-    train = ts.reference_drive()
+    # the load's Coulomb friction smoothed over 1e-3 rad/s, which these steps resolve
+    # where the load's speed changes sign: this test is about the mesh's kinks (the
+    # default 1e-6 rad/s is a kink of its own; its convergence is tested below)
+    train = ts.reference_drive().replace(friction_smoothing_speed=1e-3)
     omega = 10.0  # rad/s: crosses both gaps and several stiffness changes in 12 ms
     exp = ts.SpeedStartup(omega=omega, duration=0.012, output_dt=1e-4)
     gaps = np.array([[GAP, 0.5 * GAP]])
@@ -265,7 +273,8 @@ def test_stability_limit_is_real():
     assert ok.status.item() == 0
     bad = _raw(train, exp, 1.3 * train.stability_limit())
     assert bad[2][0] in (L.DIVERGED, L.NON_FINITE)
-    assert np.isnan(bad[0][0, 0, -1]) and np.isnan(bad[1][0]).all()
+    # a failed realization's traces are NaN throughout, from the first point on
+    assert np.isnan(bad[0][0]).all() and np.isnan(bad[1][0]).all()
 
 
 def _raw(train, exp, dt):
@@ -275,7 +284,7 @@ def _raw(train, exp, dt):
     x0 = np.zeros((1, L.NSTATE))
     x0[0, L.TH2] = -GAP / params[0, L.RB2]
     n_steps = round(exp.duration / dt)
-    out = np.empty((1, 1, 2))
+    out = np.zeros((1, 1, 2))
     metrics = np.empty((1, L.NMETRIC))
     status = np.empty(1, np.int8)
     kernel_integrate(
@@ -338,14 +347,69 @@ def test_fourier_mesh_stiffness_is_the_series_of_the_wave():
     assert k.mean() == pytest.approx(ks + s * (kd - ks), rel=2e-3)
 
 
-def test_paper_mode_idles_until_the_pinion_turns_the_gap():
+def test_paper_mode_runs_experiment_1_and_idles_through_the_gap_first():
+    # the paper's idle angle read physically: the dead zone entered from the back flank,
+    # so each pinion turns through 2 b / r_b before its first contact (docs/model.md §2)
     train = ts.reference_drive().replace(backlash_model="paper")
-    exp = ts.SpeedStartup(omega=10.0, duration=2e-3, output_dt=1e-5)
-    ds = ts.simulate(train, exp, np.full((1, 2), GAP), channels=["theta1", "force1"])
-    idle = 2 * GAP / train.base_radius[0]
-    th1, f1 = ds.theta1.values[0], ds.force1.values[0]
-    assert np.all(f1[th1 <= idle] == 0.0)
-    assert np.all(f1[th1 > idle] != 0.0) and (th1 > idle).any()
+    exp = ts.SpeedStartup(omega=0.10472, duration=1.5, output_dt=1e-4)  # paper experiment 1
+    gaps = np.array([[GAP, 0.8 * GAP]])
+    channels = ["theta1", "theta2", "theta3", "theta4", "force1", "force2"]
+    ds = ts.simulate(train, exp, gaps, channels=channels)
+    assert ds.status.item() == 0 and ds.impacts1.item() >= 1 and ds.impacts2.item() >= 1
+    rb = train.base_radius
+    th = {i: ds[f"theta{i}"].values[0] for i in range(1, 5)}
+    for stage, (pinion, wheel) in enumerate(((1, 2), (3, 4))):
+        idle = 2 * gaps[0, stage] / rb[pinion - 1]
+        turned = th[pinion] - th[pinion][0]
+        idling = np.arange(turned.size) < np.argmax(turned >= 0.999 * idle)  # until first there
+        force = ds[f"force{stage + 1}"].values[0]
+        # nothing touches the wheel while its pinion turns through the idle angle ...
+        assert idling.sum() > 10
+        assert np.all(force[idling] == 0.0) and np.all(th[wheel][idling] == th[wheel][0])
+        # ... and once through it, the mesh drives the wheel forward
+        assert (force[~idling] > 0).any() and th[wheel][-1] > th[wheel][0]
+    with pytest.raises(ValueError, match="`gap_position` = 'drive': must be 'back'"):
+        ts.simulate(train, exp, gaps, gap_position="drive")
+
+
+def test_a_back_flank_start_agrees_with_an_independent_statement_of_the_spec():
+    # the edge of the gap, |delta| = b, is gap: no elastic force and no mesh damping
+    # (docs/model.md §2). Starting on the back flank, the teeth sit on that edge while
+    # the motor's speed spreads through the shafts; an RK4 of tests/reference_model.py
+    # at the same step must agree to round-off.
+    train = ts.reference_drive().replace(mesh_stiffness_model="constant")
+    omega = 10.0
+    exp = ts.SpeedStartup(omega=omega, duration=2e-3, output_dt=1e-4)
+    gaps = np.array([[GAP, 0.5 * GAP]])
+    ds = ts.simulate(train, exp, gaps, gap_position="back")
+    x = states(ds)
+    assert ds.impacts1.item() >= 1
+    P = ref.named(train, gaps[0])
+    dt = ds.attrs["dt"]
+    y = x[:, 0].copy()
+    expected = [y.copy()]
+    for i in range(ds.attrs["steps"]):
+        t = i * dt
+        k1 = ref.rhs(t, y, P, omega)
+        k2 = ref.rhs(t + dt / 2, y + dt / 2 * k1, P, omega)
+        k3 = ref.rhs(t + dt / 2, y + dt / 2 * k2, P, omega)
+        k4 = ref.rhs(t + dt, y + dt * k3, P, omega)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if (i + 1) % ds.attrs["output_every"] == 0:
+            expected.append(y.copy())
+    expected = np.array(expected).T
+    scale = np.abs(expected).max(axis=1, keepdims=True) + 1e-30
+    assert np.abs((x - expected) / scale)[1:].max() < 1e-9
+
+
+def test_motor_friction_does_not_slow_a_prescribed_speed():
+    friction = np.zeros(6)
+    friction[0] = 1e-3  # N m on the motor shaft: acts only on a torque-driven motor
+    train = ts.reference_drive().replace(coulomb_friction=friction)
+    exp = ts.SpeedStartup(omega=10.0, duration=0.2, output_dt=1e-3)
+    ds = ts.simulate(train, exp, np.full((1, 2), GAP), channels=["theta0", "omega0"])
+    np.testing.assert_array_equal(ds.omega0.values[0], 10.0)
+    assert ds.theta0.values[0, -1] == pytest.approx(10.0 * 0.2, rel=1e-12)
 
 
 def test_per_realization_parameters():
@@ -371,7 +435,7 @@ def test_per_realization_parameters():
 def test_given_mesh_damping_replaces_the_ratio():
     train = ts.reference_drive()
     c_t = train.parameters(1)[0, L.CT1 : L.CT2 + 1]
-    # from MODEL.md: c_t = 2 zeta sqrt(k_mean m_e), m_e = 1 / (rb1^2/J1 + rb2^2/J2)
+    # from docs/model.md: c_t = 2 zeta sqrt(k_mean m_e), m_e = 1 / (rb1^2/J1 + rb2^2/J2)
     ks, kd = train.mesh_stiffness_single[0], train.mesh_stiffness_double[0]
     k_mean = ks + (train.contact_ratio[0] - 1) * (kd - ks)
     rb, J = train.base_radius, train.inertia
@@ -390,3 +454,29 @@ def test_given_mesh_damping_replaces_the_ratio():
     np.testing.assert_array_equal(by_ratio.delta2.values, given.delta2.values)
     with pytest.raises(ValueError, match="`mesh_damping` = -1.0: every element must be"):
         train.replace(mesh_damping=[-1.0, 0.0])
+
+
+@pytest.mark.slow
+def test_response_measures_converge_in_the_friction_smoothing_speed():
+    # the load's Coulomb friction smoothed over w_s: halving the default w_s changes
+    # every reported response measure of the paper's experiments by less than 1 %
+    # (docs/model.md §2), on the reference drive with the chain's mean backlash
+    from tolstack.return_difference import evaluate_chain
+
+    chain = ts.reference_chain()
+    names, deviations = chain.tolerance_names(), chain.deviations()
+    centres = {n: np.array([d.centre]) for n, d in zip(names, deviations, strict=True)}
+    gaps = chain.half_gaps(evaluate_chain(chain, centres))
+    train = ts.reference_drive()
+    measures = {}
+    for ws in (train.friction_smoothing_speed, train.friction_smoothing_speed / 2):
+        smoothed = train.replace(friction_smoothing_speed=ws)
+        rows = []
+        for exp in (ts.SpeedStartup(output_dt=5e-4), ts.TorquePulse()):
+            ds = ts.simulate(smoothed, exp, gaps, channels=[exp.response_channel])
+            assert ds.status.item() == 0
+            rows.append(exp.responses(ds.time.values, ds[exp.response_channel].values[0]))
+        measures[ws] = pd.concat(rows)
+    coarse, fine = measures.values()
+    assert coarse["overshoot_percent"] > 100  # the released load swings through the gap
+    np.testing.assert_allclose(coarse.to_numpy(), fine.to_numpy(), rtol=0.01)

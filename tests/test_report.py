@@ -4,6 +4,8 @@ that exist, and the decision appears."""
 import re
 
 import numpy as np
+import pandas as pd
+import pytest
 from PIL import Image
 
 from tests.test_study import TINY
@@ -81,3 +83,18 @@ def test_report_figures_and_links(tmp_path):
     for table in ("decision", "sobol_return_difference", "delta_outputs", "inputs"):
         for ext in ("csv", "md", "html"):
             assert (out / "tables" / f"{table}.{ext}").stat().st_size > 0
+    # one fluctuation number everywhere: the Fig. 3 table shows the results' own measure
+    fig3 = pd.read_csv(out / "tables" / "fig3_load_speed.csv", index_col=0)
+    metrics = pd.read_parquet(out / "results.parquet").xs("startup", level="experiment")
+    for case, realization in (("with backlash", 0), ("without backlash", 1)):
+        for measure in ("steady_from", "load_speed_above_mean_percent"):
+            assert fig3.loc[case, measure] == pytest.approx(
+                metrics.loc[realization, measure], rel=1e-12
+            )
+    assert "over 6 sampled realizations (0 failed, left out)" in markdown
+    # a failed realization is kept out of the band figures, and counted
+    results = pd.read_parquet(out / "results.parquet")
+    results.loc[("pulse", 3), "status"] = 2
+    results.to_parquet(out / "results.parquet")
+    write_report(out)
+    assert "over 5 sampled realizations (1 failed, left out)" in (out / "report.md").read_text()

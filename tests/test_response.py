@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+import tolstack as ts
 from tolstack import response
 
 T = np.arange(0.0, 20.0, 1e-3)
@@ -54,3 +55,31 @@ def test_release_response_of_a_damped_oscillator():
     assert r["oscillations"] == pytest.approx(
         math.log(20) / (zeta * wn) / (2 * np.pi / wd), abs=0.75
     )
+
+
+def test_steady_start_is_where_a_decaying_transient_settles():
+    # a decaying start-up oscillation (envelope A e^{-t/tau}) on a steady ripple of
+    # amplitude r: the steady level is r, and the deviation can pass 2 r only while the
+    # envelope exceeds r (t < tau ln(A / r)), and does so at the oscillation's peaks
+    # while it exceeds 3 r (t < tau ln(A / 3r))
+    t = np.arange(0.0, 50.0, 1e-3)
+    A, tau, r = 1e-3, 2.0, 1e-6
+    w = 1e-3 + A * np.exp(-t / tau) * np.cos(2 * np.pi * 3 * t) + r * np.sin(2 * np.pi * 7 * t)
+    start = response.steady_start(t, w)
+    assert tau * math.log(A / (3 * r)) - 0.2 <= start <= tau * math.log(A / r)
+    assert response.steady_start(t, np.full_like(t, 1e-3)) == 0.0
+    # over that window the fluctuation is the ripple's, with at most the last of the
+    # transient, which stays below 2 r there
+    above = response.speed_fluctuation(t, w, start)["above_mean_percent"]
+    assert 100 * r / 1e-3 * 0.95 <= above <= 100 * 2 * r / 1e-3 * 1.01
+
+
+def test_a_start_up_measures_over_its_steady_window():
+    t = np.arange(0.0, 20.0, 1e-3)
+    w = 0.1 * (1 + np.exp(-t) + 0.01 * np.sin(2 * np.pi * t))
+    given = ts.SpeedStartup(duration=20.0, output_dt=1e-3, steady_from=12.0).responses(t, w)
+    assert given["steady_from"] == 12.0
+    expected = response.speed_fluctuation(t, w, 12.0)["above_mean_percent"]
+    assert given["load_speed_above_mean_percent"] == expected
+    found = ts.SpeedStartup(duration=20.0, output_dt=1e-3).responses(t, w)
+    assert found["steady_from"] == response.steady_start(t, w)

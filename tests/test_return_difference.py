@@ -1,4 +1,4 @@
-"""Closed-form return difference against hand calculations (paper §3.1, MODEL.md §1)."""
+"""Closed-form return difference against hand calculations (paper §3.1, docs/model.md §1)."""
 
 import math
 

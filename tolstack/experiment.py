@@ -1,6 +1,6 @@
 """The excitations of a simulation: what the motor does and what the load feels.
 
-Torques are sums of Adams ``STEP`` terms as the paper writes them (MODEL.md §3) plus a
+Torques are sums of Adams ``STEP`` terms as the paper writes them (docs/model.md §4) plus a
 constant; positive load torque opposes positive (driving) rotation of the load.
 """
 
@@ -121,16 +121,24 @@ class Experiment:
         return pd.Series({name: np.nan for name in self.RESPONSES}, dtype=float)
 
 
+@dataclass(frozen=True, init=False)
 class SpeedStartup(Experiment):
     """Paper experiment 1: the motor turns at ``omega`` [rad/s] from rest.
 
     Defaults are the paper's: 1 rpm for 50 s with an output every 5 ms (10,000 points).
-    Its response is the load speed's mean and fluctuation above the mean (paper Fig. 3)
-    over the second half of the run.
+    Its response is the load speed's mean and its fluctuation above the mean (paper
+    Fig. 3) over the steady state: from ``steady_from`` [s] when given, else from where
+    the start-up transient has settled (:func:`tolstack.response.steady_start`).
     """
 
+    steady_from: float | None = None
+
     response_channel = "omega5"
-    RESPONSES = {"load_mean_speed": "rad/s", "load_speed_above_mean_percent": "%"}
+    RESPONSES = {
+        "steady_from": "s",
+        "load_mean_speed": "rad/s",
+        "load_speed_above_mean_percent": "%",
+    }
 
     def __init__(
         self,
@@ -138,7 +146,11 @@ class SpeedStartup(Experiment):
         duration: float = 50.0,
         output_dt: float = 5e-3,
         load_torque: float = 0.0,
+        steady_from: float | None = None,
     ):
+        omega = check.finite("omega", omega)
+        if omega == 0.0:
+            raise ValueError("`omega` = 0.0: must be non-zero (a start-up turns the motor).")
         super().__init__(
             duration=duration,
             output_dt=output_dt,
@@ -146,11 +158,21 @@ class SpeedStartup(Experiment):
             motor_speed=omega,
             load_torque_constant=load_torque,
         )
+        if steady_from is not None:
+            steady_from = check.non_negative("steady_from", steady_from)
+            if steady_from >= self.duration:
+                raise ValueError(
+                    f"`steady_from` = {steady_from!r}: must be before the end of the run "
+                    f"(`duration` = {self.duration!r} s)."
+                )
+        object.__setattr__(self, "steady_from", steady_from)
 
     def responses(self, time, trace) -> pd.Series:
-        fluctuation = response.speed_fluctuation(time, trace, self.duration / 2)
+        start = response.steady_start(time, trace) if self.steady_from is None else self.steady_from
+        fluctuation = response.speed_fluctuation(time, trace, start)
         return pd.Series(
             {
+                "steady_from": start,
                 "load_mean_speed": fluctuation["mean"],
                 "load_speed_above_mean_percent": fluctuation["above_mean_percent"],
             }

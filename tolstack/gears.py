@@ -106,7 +106,7 @@ class Stage:
 
     def half_gap(self, backlash_um) -> np.ndarray:
         """Line-of-action half-gap ``b = j_t cos(alpha) / 2`` [m] of a circumferential
-        backlash ``j_t`` [µm]: the dead-zone half-width of the dynamics (MODEL.md §2)."""
+        backlash ``j_t`` [µm]: the dead-zone half-width of the dynamics (docs/model.md §2)."""
         c = math.cos(math.radians(self.pressure_angle))
         return np.asarray(backlash_um, dtype=float) * c / 2.0 * 1e-6
 
@@ -152,7 +152,7 @@ class Chain:
         return [d for s in self.stages for d in s.tolerances.values()]
 
     def return_difference(self, constant: float = PAPER_CONSTANT) -> ReturnDifference:
-        """Closed-form return difference at the output shaft (paper §3.1, MODEL.md §1)."""
+        """Closed-form return difference at the output shaft (paper §3.1, docs/model.md §1)."""
         return chain_return_difference(self, constant)
 
     def sample(

@@ -157,17 +157,21 @@ def index_bars(table, value: str, conf: str, title: str, path=None) -> plt.Figur
     return _save(fig, path)
 
 
-def percentile_bands(time, traces, label: str, scale: float = 1.0, path=None) -> plt.Figure:
+def percentile_bands(
+    time, traces, label: str, scale: float = 1.0, path=None, left_out: int = 0
+) -> plt.Figure:
     """5-95 % and 25-75 % bands and the median of an ensemble of traces
-    (``traces`` shape (realizations, time)), multiplied by ``scale`` for display."""
+    (``traces`` shape (realizations, time)), multiplied by ``scale`` for display;
+    ``left_out`` failed realizations are not among them and are counted in the title."""
     x = np.asarray(traces) * scale
-    q = np.nanpercentile(x, [5, 25, 50, 75, 95], axis=0)
+    q = np.percentile(x, [5, 25, 50, 75, 95], axis=0)
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.fill_between(time, q[0], q[4], color="C0", alpha=0.2, lw=0, label="5-95 %")
     ax.fill_between(time, q[1], q[3], color="C0", alpha=0.4, lw=0, label="25-75 %")
     ax.plot(time, q[2], color="C0", lw=0.8, label="median")
     ax.set_xlabel("time [s]")
     ax.set_ylabel(label)
-    ax.set_title(f"{x.shape[0]} sampled realizations", fontsize=10)
+    failed = f", {left_out} failed left out" if left_out else ""
+    ax.set_title(f"{x.shape[0]} sampled realizations{failed}", fontsize=10)
     ax.legend(fontsize=8)
     return _save(fig, path)

@@ -32,14 +32,15 @@ Stiffness
     1 N m pulse twists it by 2.5 mrad, about twice the output backlash: the regime of
     the paper's Fig. 4, where the released load swings through the gap.
 Damping
-    Mesh damping ratio 0.05 (c_t = 2 zeta sqrt(k_mean m_e), MODEL.md §2), bearing
+    Mesh damping ratio 0.05 (c_t = 2 zeta sqrt(k_mean m_e), docs/model.md §2), bearing
     damping ratio 0.05 on each gear mass, shaft damping ratio 0.02 on each shaft's
     two-inertia mode, and 0.05 for the output coupling on the load's mode.
 Friction
     Only at the load's revolute joint (the paper adds friction to the rotating
     pairs; on the light gear shafts it would be negligible and numerically stiff):
-    Coulomb 0.005 N m (a sealed payload bearing) smoothed over 1e-3 rad/s, no viscous
-    part.
+    Coulomb 0.005 N m (a sealed payload bearing) smoothed over w_s = 1e-6 rad/s (the
+    default of tolstack.train: a thousandth of the load's 1.05e-3 rad/s in experiment
+    1), no viscous part.
 """
 
 from __future__ import annotations

@@ -21,8 +21,6 @@ from tolstack.simulate import CHANNELS
 from tolstack.studyfile import load_study
 from tolstack.train import ELEMENTS
 
-START_TRANSIENT = 10.0  # s (at most half the run): start-up impacts are over by then
-
 
 class _Doc:
     """Markdown and HTML written side by side."""
@@ -236,11 +234,12 @@ def _paper(doc, out, res, study):
         if traces is None:
             continue
         t = traces.time.values
-        transient = min(START_TRANSIENT, spec.experiment.duration / 2)
         if isinstance(spec.experiment, SpeedStartup) and "omega1" in traces:
             omega = spec.experiment.motor_speed
             w1 = traces.omega1.sel(realization=with_b).values
-            points = response.fluctuation_points(t, w1, omega, transient, relative_height=0.02)
+            # the fluctuation points of the steady state, as the load's response measures
+            steady = res.metrics.loc[(spec.name, with_b), "steady_from"]
+            points = response.fluctuation_points(t, w1, omega, steady, relative_height=0.02)
             if "theta1" in traces:
                 points = response.with_mesh_phase(
                     points,
@@ -269,8 +268,10 @@ def _paper(doc, out, res, study):
                     t, speeds, omega / study.chain.ratio, out / "figures" / "fig3_load_speed.png"
                 )
                 doc.figure("fig3_load_speed.png", "Fig. 3: load speed after start-up")
-                rows = {k: response.speed_fluctuation(t, w, transient) for k, w in speeds.items()}
-                doc.table(pd.DataFrame(rows).T, 7)
+                rows = {k: spec.experiment.responses(t, w) for k, w in speeds.items()}
+                table = pd.DataFrame(rows).T
+                _save_table(out, "fig3_load_speed", table)
+                doc.table(table, 7)
         if isinstance(spec.experiment, TorquePulse) and "theta5" in traces:
             release = spec.experiment.release
             angles = {
@@ -291,7 +292,10 @@ def _bands(doc, out, res, study):
         channel = spec.experiment.response_channel
         if traces is None or channel is None or channel not in traces:
             continue
-        keep = [r for r in traces.realization.values if r in res.sampled.index]
+        sampled = [r for r in traces.realization.values if r in res.sampled.index]
+        ok = res.metrics.xs(spec.name, level="experiment")["status"] == 0
+        keep = [r for r in sampled if ok[r]]
+        failed = len(sampled) - len(keep)
         if len(keep) < 3:
             continue
         if not shown:
@@ -306,8 +310,13 @@ def _bands(doc, out, res, study):
             label,
             1e3,
             out / "figures" / name,
+            left_out=failed,
         )
-        doc.figure(name, f"{spec.name}: percentile bands of the {label}")
+        doc.figure(
+            name,
+            f"{spec.name}: percentile bands of the {label} over {len(keep)} sampled "
+            f"realizations ({failed} failed, left out)",
+        )
 
 
 def _inputs(doc, out, res, study):

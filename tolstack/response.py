@@ -12,6 +12,24 @@ from scipy.ndimage import maximum_filter1d
 from scipy.signal import find_peaks
 
 SETTLE_FRACTION = 0.05  # decay ends when the envelope stays below 5 % of the release amplitude
+STEADY_TAIL = 0.25  # the last quarter of a start-up sets its steady level ...
+STEADY_MARGIN = 2.0  # ... and the transient is over once the deviation stays below twice it
+
+
+def steady_start(time, speed) -> float:
+    """Start [s] of the steady state of a speed after a start-up (docs/model.md §5).
+
+    With ``m`` the mean speed over the last ``STEADY_TAIL`` of the run and the steady
+    level the largest ``|speed - m|`` there, the steady state starts at the first output
+    time after which ``|speed - m|`` stays below ``STEADY_MARGIN`` times that level: at
+    the latest where the tail starts.
+    """
+    t = np.asarray(time, dtype=float)
+    w = np.asarray(speed, dtype=float)
+    tail = t >= t[0] + (1.0 - STEADY_TAIL) * (t[-1] - t[0])
+    deviation = np.abs(w - w[tail].mean())
+    outside = np.nonzero(deviation > STEADY_MARGIN * deviation[tail].max())[0]
+    return float(t[outside[-1] + 1]) if outside.size else float(t[0])
 
 
 def speed_fluctuation(time, speed, start: float) -> pd.Series:

@@ -1,5 +1,5 @@
 """Return difference (angular lost motion) from tooth-thickness and centre-distance
-tolerances, in closed form and by Monte Carlo (paper §3.1; MODEL.md §1).
+tolerances, in closed form and by Monte Carlo (paper §3.1; docs/model.md §1).
 
 For one pair, measured on the shaft of its driven gear (``z`` teeth, module ``m_n``):
 
@@ -225,7 +225,7 @@ def sample_chain(
 
     Per sample and stage ``j_t = 2 (E_1 + E_2 + f) tan(alpha)`` [µm] with ``E`` the
     radial tooth-thickness deviations and ``f`` the centre-distance deviation drawn
-    from their :class:`~tolstack.tolerance.Deviation` distributions (MODEL.md §1).
+    from their :class:`~tolstack.tolerance.Deviation` distributions (docs/model.md §1).
 
     Parameters
     ----------

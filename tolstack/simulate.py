@@ -60,7 +60,7 @@ def simulate(
     train: DriveTrain,
     experiment: Experiment,
     half_gaps,
-    gap_position="centred",
+    gap_position=None,
     dt: float | None = None,
     channels=None,
 ) -> xr.Dataset:
@@ -76,7 +76,10 @@ def simulate(
         dead zone is ``|delta| <= b``, so the backlash along the line of action is ``2 b``.
     gap_position : {"centred", "drive", "back"} or array_like, shape (n, 2) or (2,)
         Initial mesh deflection as a fraction of the half-gap, in [-1, 1]: +1 on the
-        drive flank, -1 on the back flank.
+        drive flank, -1 on the back flank. Default ``"centred"``; with the train's
+        ``backlash_model="paper"`` the teeth start on the back flank, so that each
+        pinion turns through its idle angle ``2 b / r_b`` before first contact
+        (docs/model.md §2), and no other position may be given.
     dt : float, optional  [s]
         RK4 step; default ``train.stable_dt()``. Refused beyond the stability limit.
         It is shortened to divide ``output_dt`` (:func:`step_for`).
@@ -102,7 +105,7 @@ def simulate(
     rows = train.realizations
     if rows is not None and rows != n:
         raise ValueError(f"`train` has {rows} per-realization rows but `half_gaps` has {n}.")
-    position = _gap_position(gap_position, n)
+    position = _gap_position(gap_position, train.backlash_model, n)
     names = list(CHANNELS) if channels is None else list(channels)
     for name in names:
         check.one_of("channels", name, tuple(CHANNELS))
@@ -191,7 +194,16 @@ class KernelRun:
         )
 
 
-def _gap_position(value, n):
+def _gap_position(value, backlash_model, n):
+    if backlash_model == "paper":
+        if value not in (None, "back"):
+            raise ValueError(
+                f"`gap_position` = {value!r}: must be 'back' (or left out) with "
+                "backlash_model 'paper', whose teeth start on the back flank."
+            )
+        value = "back"
+    if value is None:
+        value = "centred"
     if isinstance(value, str):
         check.one_of("gap_position", value, tuple(GAP_POSITIONS))
         value = GAP_POSITIONS[value]

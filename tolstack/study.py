@@ -30,7 +30,7 @@ class ExperimentSpec:
     name: str
     type: str
     experiment: Experiment
-    gap_position: object = "centred"
+    gap_position: object = None  # None: centred (the back flank in the paper mode)
 
     @property
     def sampled_gap_position(self) -> bool:

@@ -289,7 +289,7 @@ def _experiments(items, errors) -> list[ExperimentSpec]:
             errors.add(f"{key}.name", name, "must be unique")
         names.add(name)
         kind = item.pop("type", "custom")
-        position = item.pop("gap_position", "centred")
+        position = item.pop("gap_position", None)
         if isinstance(position, str) and position not in (*GAP_POSITIONS, "sampled"):
             errors.add(
                 f"{key}.gap_position",

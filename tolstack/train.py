@@ -1,5 +1,5 @@
 """The two-stage gear train as a dynamic system: its physical parameters by name,
-its linearised matrices, natural frequencies and the stable RK4 step (MODEL.md §2, §4).
+its linearised matrices, natural frequencies and the stable RK4 step (docs/model.md §2, §6).
 """
 
 from __future__ import annotations
@@ -23,15 +23,19 @@ MESH_MODELS = {
 }
 BACKLASH_MODELS = {
     "dead_zone": L.BACKLASH_DEAD_ZONE,
-    "paper": L.BACKLASH_PAPER,
+    "paper": L.BACKLASH_DEAD_ZONE,  # the dead zone entered from the back flank
     "none": L.BACKLASH_NONE,
 }
 
-STABILITY_RADIUS = 2.6  # |lambda dt| of classical RK4 near the imaginary axis (MODEL.md §4)
+STABILITY_RADIUS = 2.6  # |lambda dt| of classical RK4 near the imaginary axis (docs/model.md §6)
 SAFETY_FACTOR = 0.5  # fraction of the stability limit used by stable_dt
 MIN_STEPS_PER_PERIOD = 6  # steps per period of the highest mode, at least
 
-FRICTION_SMOOTHING_SPEED = 1e-3  # rad/s, default w_s of the smoothed Coulomb friction
+# rad/s, default w_s of the smoothed Coulomb friction: a thousandth of the slowest
+# operating speed of a shaft with friction in the paper's experiments (the load at
+# 1.05e-3 rad/s), so that Coulomb friction is not in effect a viscous damper of slope
+# T_c / w_s; halving it changes the reported response measures by less than 1 %
+FRICTION_SMOOTHING_SPEED = 1e-6
 
 _GEARS = ("gear1", "gear2", "gear3", "gear4")
 _SHAFTS = ("motor", "gear1", "gear2", "gear3", "gear4", "load")
@@ -88,14 +92,20 @@ class DriveTrain:
     pinion_teeth : (2,)
         Teeth of gear 1 and gear 3, whose angle sets the mesh phase ``z theta``.
     viscous_friction, coulomb_friction : (6,)  [N m s/rad], [N m]
-        Friction on shafts 0 (motor) .. 5 (load): ``cv w + Tc tanh(w / w_s)``.
+        Friction on shafts 0 (motor) .. 5 (load): ``cv w + Tc tanh(w / w_s)``; on the
+        motor only when it is a torque-driven inertia (a fixed or speed-driven motor's
+        motion is imposed).
     friction_smoothing_speed : float  [rad/s]
-        ``w_s`` of the smoothed Coulomb friction.
+        ``w_s`` of the smoothed Coulomb friction; keep it well below the slowest
+        operating speed of any shaft with friction (docs/model.md §2).
     mesh_stiffness_model : {"rectangular", "fourier", "constant"}
     fourier_harmonics : int
         Harmonics of the Fourier mesh stiffness.
     backlash_model : {"dead_zone", "paper", "none"}
-        Symmetric dead zone (default), the paper's start-up idle angle, or no backlash.
+        Symmetric dead zone (default); ``"paper"``, the paper's start-up idle angle read
+        physically: the same dead zone with the teeth starting on the back flank, so
+        that each pinion turns through ``2 b / r_b`` before first contact
+        (docs/model.md §2); or no backlash.
     """
 
     inertia: np.ndarray
@@ -174,7 +184,7 @@ class DriveTrain:
     def parameters(self, n: int) -> np.ndarray:
         """Kernel parameter rows, shape (n, NPARAM), SI units; half-gaps left at 0.
 
-        Mesh damping is ``mesh_damping`` when given, else MODEL.md §2's from the
+        Mesh damping is ``mesh_damping`` when given, else docs/model.md §2's from the
         mean mesh stiffness and the equivalent mass of each pair.
         """
         p = np.zeros((n, L.NPARAM))

@@ -1,6 +1,6 @@
 """Fixed-step RK4 of the 10-DOF two-stage train over an ensemble of realizations.
 
-Equations (paper eqs. 1-8 with the motor and load equations of MODEL.md §2), with
+Equations (paper eqs. 1-8 with the motor and load equations of docs/model.md §2), with
 ``delta_1 = rb1 theta1 - rb2 theta2 - y1 + y2``, ``delta_2 = rb3 theta3 - rb4 theta4 - y3 + y4``
 and mesh forces ``F_1, F_2`` from the force laws of :mod:`tolstack.kernel.mesh`::
 
@@ -34,7 +34,6 @@ from tolstack.kernel.friction import tanh
 from tolstack.kernel.mesh import (
     dead_zone_force,
     fourier_coefficients,
-    idle_angle_force,
     linear_force,
     mean_stiffness,
     rectangular_stiffness,
@@ -120,7 +119,7 @@ def _deflections(W):
 @njit(**OPTIONS)
 def _stiffness(W, model, n_harmonics):
     """Mesh stiffness [N/m] of both meshes into ``STIFF`` at the mesh phase
-    ``z theta_pinion`` [rad] (MODEL.md §2): rectangular single/double contact wave, its
+    ``z theta_pinion`` [rad] (docs/model.md §2): rectangular single/double contact wave, its
     Fourier series, or the constant mean ``k_s + share (k_d - k_s)``."""
     if model == L.MESH_RECTANGULAR:
         for ln in range(LANES):
@@ -152,24 +151,14 @@ def _rectangular(W, s, zp, tp, ks, kd, share, ln):
 
 @njit(**OPTIONS)
 def _forces(W, model):
-    """Mesh forces into ``AUX`` rows 2-3 and contact states into rows 4-5: dead zone,
-    the paper's idle angle, or none (:mod:`tolstack.kernel.mesh`)."""
-    for s, (ct, gp, tp, rp) in enumerate(
-        ((L.CT1, L.B1, L.TH1, L.RB1), (L.CT2, L.B2, L.TH3, L.RB3))
-    ):
+    """Mesh forces into ``AUX`` rows 2-3 and contact states into rows 4-5: the dead zone
+    or no backlash (:mod:`tolstack.kernel.mesh`)."""
+    for s, (ct, gp) in enumerate(((L.CT1, L.B1), (L.CT2, L.B2))):
         if model == L.BACKLASH_DEAD_ZONE:
             for ln in range(LANES):
                 delta, rate, k = W[_at(AUX + s, ln)], W[_at(RATE + s, ln)], W[_at(STIFF + s, ln)]
                 c, gap = W[_at(P + ct, ln)], W[_at(P + gp, ln)]
                 f, contact = dead_zone_force(delta, rate, k, c, gap)
-                W[_at(AUX + 2 + s, ln)], W[_at(AUX + 4 + s, ln)] = f, contact
-        elif model == L.BACKLASH_PAPER:
-            for ln in range(LANES):
-                delta, rate, k = W[_at(AUX + s, ln)], W[_at(RATE + s, ln)], W[_at(STIFF + s, ln)]
-                idle = 2.0 * W[_at(P + gp, ln)] / W[_at(P + rp, ln)]
-                f, contact = idle_angle_force(
-                    delta, rate, k, W[_at(P + ct, ln)], W[_at(STAGE_INPUT + tp, ln)], idle
-                )
                 W[_at(AUX + 2 + s, ln)], W[_at(AUX + 4 + s, ln)] = f, contact
         else:
             for ln in range(LANES):
@@ -326,10 +315,13 @@ def _chunk(
     n = x0.shape[0]
     width = min(LANES, n - lo)
     W = _workspace(x0, params, lo, n_harmonics)
+    # Coulomb friction where any lane has it; on the motor only when it is a driven
+    # inertia (a fixed or speed-driven motor's motion is imposed)
     coulomb = np.zeros(6, dtype=np.bool_)
     for i in range(6):
         for ln in range(LANES):
             coulomb[i] |= W[_at(P + L.TC0 + i, ln)] != 0.0
+    coulomb[0] &= motor_mode == L.MOTOR_TORQUE
     for j in range(L.NSTATE * LANES):
         W[STAGE_INPUT * LANES + j] = W[STATE * LANES + j]
     failed = np.zeros(LANES, dtype=np.int8)
@@ -366,6 +358,8 @@ def _chunk(
         )
     for ln in range(width):
         status[lo + ln] = failed[ln]
+        if failed[ln]:
+            out[lo + ln, :, :] = np.nan
         for k in range(L.NMETRIC):
             metrics[lo + ln, k] = np.nan if failed[ln] else W[_at(METRIC + k, ln)]
         if not failed[ln]:

@@ -1,4 +1,4 @@
-"""Time functions of the excitations: Adams STEP sums (MODEL.md §3)."""
+"""Time functions of the excitations: Adams STEP sums (docs/model.md §4)."""
 
 from numba import njit
 

@@ -2,7 +2,7 @@
 
 State (per realization, 20 floats): positions then velocities of the 10 degrees of
 freedom ``theta0`` (motor), ``theta1..theta4`` (gears), ``theta5`` (load) [rad] and
-``y1..y4`` (gear centres along the lines of action) [m] (paper eqs. 1-8, MODEL.md §2).
+``y1..y4`` (gear centres along the lines of action) [m] (paper eqs. 1-8, docs/model.md §2).
 """
 
 # state: positions q = x[:10], velocities v = x[10:]
@@ -31,7 +31,7 @@ NPARAM = 53
 
 # shared switches
 MESH_RECTANGULAR, MESH_FOURIER, MESH_CONSTANT = 0, 1, 2
-BACKLASH_DEAD_ZONE, BACKLASH_PAPER, BACKLASH_NONE = 0, 1, 2
+BACKLASH_DEAD_ZONE, BACKLASH_NONE = 0, 1
 MOTOR_FIXED, MOTOR_SPEED, MOTOR_TORQUE = 0, 1, 2
 
 # output channels: angles, speeds, displacements and their rates, mesh deflections,

@@ -1,4 +1,4 @@
-"""Mesh stiffness as a function of the mesh phase and the backlash force law (MODEL.md §2)."""
+"""Mesh stiffness as a function of the mesh phase and the backlash force law (docs/model.md §2)."""
 
 import math
 
@@ -44,25 +44,18 @@ def rectangular_stiffness(phase, k_single, k_double, share):
 @njit(cache=True, error_model="numpy")
 def dead_zone_force(delta, ddelta, k, c, gap):
     """Mesh force [N] along the line of action and contact state of the symmetric dead
-    zone (MODEL.md §2), branch-free so that a loop over realizations vectorises.
+    zone (docs/model.md §2), branch-free so that a loop over realizations vectorises.
 
-    No force while ``|delta| < gap``, else ``k (delta -+ gap) + c ddelta``, written
+    No force while ``|delta| <= gap`` (the edge of the gap is gap: neither the elastic
+    part nor the mesh damping acts there), else ``k (delta -+ gap) + c ddelta``, written
     ``k (max(delta - gap, 0) + min(delta + gap, 0))``; contact +1 on the drive flank,
-    -1 on the back flank, 0 in the gap. At ``|delta| = gap`` the elastic part is zero
-    either way; counting that point as contact makes ``gap = 0`` the linear model exactly.
+    -1 on the back flank, 0 in the gap. With ``gap = 0`` this is the linear mesh except
+    at the single point ``delta = 0``.
     """
-    drive = 1.0 if delta >= gap else 0.0
-    back = 1.0 if delta <= -gap and delta < 0.0 else 0.0  # delta = gap = 0: drive
+    drive = 1.0 if delta > gap else 0.0
+    back = 1.0 if delta < -gap else 0.0
     elastic = max(delta - gap, 0.0) + min(delta + gap, 0.0)
     return k * elastic + c * ddelta * (drive + back), drive - back
-
-
-@njit(cache=True, error_model="numpy")
-def idle_angle_force(delta, ddelta, k, c, pinion_angle, idle_angle):
-    """The paper's start-up correction: ``k delta + c ddelta`` once the pinion has turned
-    past ``idle_angle`` [rad], zero before; contact 1 once engaged."""
-    engaged = 1.0 if pinion_angle > idle_angle else 0.0
-    return engaged * (k * delta + c * ddelta), engaged
 
 
 @njit(cache=True, error_model="numpy")
