@@ -171,3 +171,41 @@ def test_sobol_indices_of_any_output_from_a_saltelli_study(tmp_path):
     assert table.drop(index=list(expected)).ST.abs().max() < 0.02
     metrics.iloc[5, 1] = 2  # one failed realization: the output is skipped, not analysed
     assert sobol_outputs(results, ["dyn.y"]).attrs["skipped"]["dyn.y"].startswith("1 failed")
+
+
+def test_a_normal_and_a_uniform_tolerance_of_equal_variance_weigh_alike():
+    # gear 1 normal with band 6 µm (±3σ: σ = 1 µm), gear 2 uniform with band sqrt(12) µm
+    # (σ = sqrt(12)/sqrt(12) = 1 µm): equal variance, equal coefficients in j_t
+    stage = ts.Stage(
+        module=0.5,
+        teeth=(18, 180),
+        thickness=(D(13, 7), D(10 + math.sqrt(3), 10 - math.sqrt(3), "uniform")),
+        centre_distance=D.symmetric(0),
+    )
+    chain = ts.Chain([stage])
+    shares = chain.return_difference().contributions
+    assert shares.iloc[0] == pytest.approx(50.0, rel=1e-12)
+    assert shares.iloc[1] == pytest.approx(50.0, rel=1e-12)
+    morris = morris_return_difference(chain, trajectories=16, seed=2)
+    # the return difference is linear: each effect is exactly a sigma times the
+    # coefficient 6.878 / (m z) * 2 tan(20°) [arcmin/µm] = the same for both
+    per_sigma = 6.878 / (0.5 * 180) * 2 * math.tan(math.radians(20))
+    assert morris.mu_star.iloc[0] == pytest.approx(per_sigma, rel=1e-9)
+    assert morris.mu_star.iloc[1] == pytest.approx(per_sigma, rel=1e-9)
+    sobol = sobol_return_difference(chain, n=1024, seed=1)
+    assert abs(sobol.ST.iloc[0] - sobol.ST.iloc[1]) <= sobol.ST_conf.sum()
+
+
+def test_contributions_use_each_law_s_variance():
+    # triangular over [0, 12] with mode 6: variance (0 + 144 + 36 - 0 - 0 - 72) / 18 = 6;
+    # uniform over [0, 6]: 36 / 12 = 3; truncated normal: scipy's own
+    tri, uni = D(12, 0, "triangular"), D(6, 0, "uniform")
+    assert tri.variance == pytest.approx(6.0, rel=1e-12)
+    assert uni.variance == pytest.approx(3.0, rel=1e-12)
+    trunc = D(6, 0, "truncated_normal", sigma_level=1.0)
+    assert trunc.variance == pytest.approx(stats.truncnorm.var(-1, 1, loc=3, scale=3), rel=1e-12)
+    stage = ts.Stage(module=1.0, teeth=(20, 40), thickness=(tri, uni), centre_distance=trunc)
+    shares = ts.return_difference(stage).contributions
+    total = 6.0 + 3.0 + trunc.variance
+    assert shares["driving.thickness"] == pytest.approx(100 * 6.0 / total, rel=1e-12)
+    assert shares["driven.thickness"] == pytest.approx(100 * 3.0 / total, rel=1e-12)

@@ -107,14 +107,29 @@ def sobol_return_difference(
 
 
 def morris_return_difference(chain: Chain, trajectories: int = 64, seed: int = 0) -> pd.DataFrame:
-    """Morris elementary-effects screening of the return difference (SALib, 4 levels):
-    ``mu_star`` [arcmin per unit of each input's probability scale], ``mu_star_conf``,
-    ``sigma``, one row per tolerance."""
+    """Morris elementary-effects screening of the return difference (SALib, 4 levels).
+
+    The levels of each tolerance span its own band, from its lower to its upper limit
+    (for a ±3σ normal law its quantiles 0.00135 to 0.99865, for a bounded law its
+    bounds: never the tails), and each effect is scaled to one standard deviation of
+    the tolerance's law, so that tolerances of equal variance rank alike whatever their
+    law, as their Sobol indices do. Returns ``mu_star`` [arcmin per σ of the input],
+    ``mu_star_conf``, ``sigma``, one row per tolerance.
+    """
+    deviations = chain.deviations()
     plan = problem(chain.tolerance_names())
-    x = morris_sample.sample(plan, trajectories, num_levels=4, seed=seed)
-    result = salib_morris.analyze(plan, x, _return_difference(chain, x), num_levels=4, seed=seed)
+    u = morris_sample.sample(plan, trajectories, num_levels=4, seed=seed)
+    lower = np.array([d.lower for d in deviations])
+    band = np.array([d.band for d in deviations])
+    x = lower + u * band
+    y = evaluate_chain(chain, dict(zip(plan["names"], x.T, strict=True)))[RETURN_DIFFERENCE]
+    result = salib_morris.analyze(plan, u, y.to_numpy(), num_levels=4, seed=seed)
+    # SALib's effects are per unit of the level scale, i.e. per band: per σ, times σ/band
+    per_sigma = np.divide(
+        np.sqrt([d.variance for d in deviations]), band, out=np.zeros(len(band)), where=band > 0
+    )
     table = pd.DataFrame(
-        {k: result[k] for k in ("mu_star", "mu_star_conf", "sigma")},
+        {k: result[k] * per_sigma for k in ("mu_star", "mu_star_conf", "sigma")},
         index=pd.Index(plan["names"], name="input"),
     )
     table["distinguishable"] = _distinguishable(table.mu_star, table.mu_star_conf)

@@ -86,7 +86,9 @@ class ReturnDifference:
         Circumferential backlash ``j_t`` at the pitch circle (a stage only).
     pressure_angle : float or None  [deg]
     contributions : pandas.Series  [%]
-        Each tolerance's share of the variance of ``angle`` (each band read as ±3σ).
+        Each tolerance's share of the variance of ``angle``, from its law's own variance
+        (:attr:`~tolstack.tolerance.Deviation.variance`): a band read as ±3σ for a
+        normal law, as flat for a uniform one.
     shafts : dict of str to Spread  [arcmin]
         The same lost motion seen elsewhere: a stage's on its driving shaft (``angle``
         times the ratio), a chain's stages each on the output shaft.
@@ -137,6 +139,15 @@ class ReturnDifference:
         return f"ReturnDifference\n{self.table().round(3).to_string()}"
 
 
+def _shares(coefficients, deviations, names) -> pd.Series:
+    """Each input's share [%] of the variance of ``sum_i coefficients_i x_i`` with ``x_i``
+    drawn from ``deviations_i``'s law (independent inputs)."""
+    parts = [c * c * d.variance for c, d in zip(coefficients, deviations, strict=True)]
+    total = sum(parts)
+    share = {k: 100.0 * v / total if total else 0.0 for k, v in zip(names, parts, strict=True)}
+    return pd.Series(share, name="variance share [%]")
+
+
 def _stage_terms(stage) -> tuple[dict[str, float], dict[str, float]]:
     """Per-input mean and limit contributions to ``j_t`` [µm] of one stage."""
     tan = math.tan(math.radians(stage.pressure_angle))
@@ -178,14 +189,13 @@ def return_difference(stage, constant: float = PAPER_CONSTANT) -> ReturnDifferen
     constant = _check_constant(constant)
     means, limits = _stage_terms(stage)
     backlash = _combine(means.values(), limits.values(), 1.0)
-    total = sum(x * x for x in limits.values())
-    share = {k: 100.0 * v * v / total if total else 0.0 for k, v in limits.items()}
     angle = backlash.scaled(_arcmin_per_um(stage, constant))
+    tolerances = stage.tolerances
     return ReturnDifference(
         angle=angle,
         backlash=backlash,
         pressure_angle=stage.pressure_angle,
-        contributions=pd.Series(share, name="variance share [%]"),
+        contributions=_shares([1.0] * len(tolerances), tolerances.values(), tolerances),
         shafts={"driving shaft": angle.scaled(stage.ratio)},
     )
 
@@ -197,23 +207,20 @@ def chain_return_difference(chain, constant: float = PAPER_CONSTANT) -> ReturnDi
     means then add, limits add by RSS (probable) and linearly (worst case).
     """
     constant = _check_constant(constant)
-    means, limits, shafts = [], [], {}
+    means, limits, scales, shafts = [], [], [], {}
     for k, (stage, factor) in enumerate(zip(chain.stages, chain.output_factors, strict=True)):
         m, lim = _stage_terms(stage)
         scale = factor * _arcmin_per_um(stage, constant)
         means += [scale * v for v in m.values()]
         limits += [scale * v for v in lim.values()]
+        # each deviation's coefficient in the output angle: j_t = 2 tan(alpha) sum x
+        scales += [scale * 2.0 * math.tan(math.radians(stage.pressure_angle))] * len(m)
         shafts[f"stage {k + 1} at the output shaft"] = _combine(m.values(), lim.values(), scale)
-    total = sum(x * x for x in limits)
-    share = {
-        k: 100.0 * v * v / total if total else 0.0
-        for k, v in zip(chain.tolerance_names(), limits, strict=True)
-    }
     return ReturnDifference(
         angle=_combine(means, limits, 1.0),
         backlash=None,
         pressure_angle=None,
-        contributions=pd.Series(share, name="variance share [%]"),
+        contributions=_shares(scales, chain.deviations(), chain.tolerance_names()),
         shafts=shafts,
     )
 

@@ -112,6 +112,26 @@ class Deviation:
         truncation) and the mode of the triangular law."""
         return self.centre + self.mean_shift
 
+    @property
+    def variance(self) -> float:
+        """Variance [µm²] of the process law: ``sigma²`` for ``normal``,
+        ``band² / 12`` for ``uniform``, ``(a² + b² + c² - ab - ac - bc) / 18`` for
+        ``triangular`` (limits ``a, b``, mode ``c``), the truncated law's own for
+        ``truncated_normal``."""
+        if self.band == 0.0:
+            return 0.0
+        sigma = self.band / (2.0 * self.sigma_level)
+        if self.distribution == "normal":
+            return sigma * sigma
+        if self.distribution == "truncated_normal":
+            a = (self.lower - self.process_mean) / sigma
+            b = (self.upper - self.process_mean) / sigma
+            return float(stats.truncnorm.var(a, b, loc=self.process_mean, scale=sigma))
+        if self.distribution == "uniform":
+            return self.band**2 / 12.0
+        a, b, c = self.lower, self.upper, self.process_mean
+        return (a * a + b * b + c * c - a * b - a * c - b * c) / 18.0
+
     def quantile(self, u: np.ndarray) -> np.ndarray:
         """Deviation [µm] at probabilities ``u`` in (0, 1), any shape (inverse CDF)."""
         u = np.asarray(u, dtype=float)
