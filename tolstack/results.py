@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from tolstack import labels
 from tolstack.kernel.layout import STATUS
 
 MANIFEST = "manifest.json"
@@ -93,6 +94,43 @@ def half_gaps(samples: pd.DataFrame) -> np.ndarray:
     return samples[[half_gap_column(k + 1) for k in range(stages)]].to_numpy()
 
 
+def write_results(path, results: pd.DataFrame, study) -> None:
+    """Write a study's assembled metrics (one row per experiment and realization) to
+    ``path`` as Parquet, each column's unit and long name in its field metadata
+    (``unit``, ``long_name``): the kernel metrics' from :data:`tolstack.simulate.METRICS`,
+    the response measures' from the ``RESPONSES`` of each of ``study.experiments``.
+    :attr:`Results.units` reads them back."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from tolstack.simulate import METRICS
+
+    units = {name: unit for name, (_, unit, _) in METRICS.items()}
+    for spec in study.experiments:
+        units |= spec.experiment.RESPONSES
+    units["status"] = "1"
+    table = pa.Table.from_pandas(results)
+    fields = []
+    for f in table.schema:
+        if f.name in units:
+            long_name = labels.describe(f.name)[0]
+            f = f.with_metadata({"unit": units[f.name], "long_name": long_name})
+        fields.append(f)
+    schema = pa.schema(fields, metadata=table.schema.metadata)
+    pq.write_table(table.cast(schema), path)
+
+
+def column_units(path) -> dict[str, str]:
+    """The ``unit`` of each column of a Parquet file that has one in its field metadata."""
+    import pyarrow.parquet as pq
+
+    return {
+        f.name: f.metadata[b"unit"].decode()
+        for f in pq.read_schema(path)
+        if f.metadata and b"unit" in f.metadata
+    }
+
+
 def sampled_rows(samples: pd.DataFrame) -> pd.DataFrame:
     """The sampled realizations of a study, without its fixed cases."""
     return samples[samples[CASE].isna()]
@@ -114,6 +152,8 @@ class Results:
         Kept traces per experiment (``realization``, ``time``).
     status : pandas.DataFrame
         Realization x experiment: ``"ok"``, ``"non-finite"`` or ``"diverged"``.
+    units : dict of str to str
+        The unit of every column of :attr:`samples` and :attr:`metrics`.
     """
 
     def __init__(self, path):
@@ -146,6 +186,22 @@ class Results:
             p.stem.removeprefix("traces_"): xr.load_dataset(p)
             for p in sorted(self.path.glob(traces_file("*")))
         }
+
+    @cached_property
+    def units(self) -> dict[str, str]:
+        """Column -> unit of :attr:`samples` and :attr:`metrics`: the metrics' from the
+        field metadata of ``results.parquet`` (:func:`write_results`), the samples' (and
+        those of a folder written without them) from their names (:func:`labels.unit`)."""
+        stored = {}
+        if self.path is not None and (self.path / RESULTS).exists():
+            stored = column_units(self.path / RESULTS)
+        columns = [c for c in (*self.samples.columns, *self.metrics.columns) if c != CASE]
+        return {c: stored[c] if c in stored else labels.unit(c) for c in columns}
+
+    def label(self, name: str) -> str:
+        """The engineering label of a column or an output, with its unit
+        (:func:`tolstack.labels.label`): ``"gear 4 tooth thickness [µm]"``."""
+        return labels.label(name, self.units)
 
     @property
     def status(self) -> pd.DataFrame:
@@ -184,16 +240,60 @@ class Results:
         return self.samples.join(self.metrics.xs(experiment, level="experiment"))
 
     def tidy(self) -> pd.DataFrame:
-        """Long form for seaborn: ``experiment, realization, quantity, value`` for every
-        metric, with the sampled inputs as columns beside them."""
+        """Long form for seaborn: ``experiment, realization, case, quantity, value, unit``
+        for every metric (``case`` None for a sampled realization), with the numeric
+        sample columns (inputs, return differences, gaps) beside them."""
         long = (
             self.metrics.drop(columns="status")
             .reset_index()
             .melt(id_vars=["experiment", "realization"], var_name="quantity", value_name="value")
+            .dropna(subset=["value"])
         )
-        return long.dropna(subset=["value"]).merge(
-            self.samples.select_dtypes("number"), left_on="realization", right_index=True
+        long["unit"] = long["quantity"].map(self.units)
+        numeric = self.samples.select_dtypes("number")
+        long = long.merge(self.samples[[CASE]], left_on="realization", right_index=True)
+        columns = ["experiment", "realization", CASE, "quantity", "value", "unit"]
+        return long[columns].merge(numeric, left_on="realization", right_index=True)
+
+    def to_excel(self, path) -> Path:
+        """Write the results to an Excel workbook at ``path`` (needs openpyxl:
+        ``pip install 'tolstack[excel]'``): one sheet per table (``samples``, the metrics
+        of each experiment, ``status``, ``summary``) with engineering labels and units
+        in the headers, and ``columns``: each header's id, long name and unit."""
+        try:
+            import openpyxl  # noqa: F401
+        except ImportError:
+            raise ImportError(
+                "Results.to_excel needs openpyxl: pip install 'tolstack[excel]'"
+            ) from None
+        sheets = {"samples": self.samples}
+        for experiment, table in self.metrics.groupby(level="experiment", sort=False):
+            sheets[f"metrics {experiment}"[:31]] = table.droplevel("experiment").dropna(
+                axis=1, how="all"
+            )
+        sheets["status"] = self.status
+        summary = self.summary().reset_index()
+        summary.insert(2, "unit", summary["quantity"].map(self.units))
+        sheets["summary"] = summary.set_index(["experiment", "quantity"])
+        headers = {c: self.label(c) for c in self.units}
+        sheets["columns"] = pd.DataFrame(
+            {
+                "long name": [labels.describe(c)[0] for c in headers],
+                "unit": [self.units[c] for c in headers],
+                "header": list(headers.values()),
+            },
+            index=pd.Index(list(headers), name="column"),
         )
+        path = Path(path)
+        with pd.ExcelWriter(path, engine="openpyxl") as writer:
+            for name, frame in sheets.items():
+                shown = (
+                    frame
+                    if name in ("columns", "summary", "status")
+                    else frame.rename(columns=headers)
+                )
+                shown.to_excel(writer, sheet_name=name)
+        return path
 
     def summary(self) -> pd.DataFrame:
         """Per experiment and metric: count, mean, std, percentiles and failed count."""

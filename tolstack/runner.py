@@ -66,6 +66,7 @@ def compute_chunk(study: Study, samples: pd.DataFrame, name: str, dt: float):
         gap_position=study.gap_positions(spec, samples),
         dt=dt,
         channels=sorted(channels),
+        progress=False,
     )
     ds = ds.assign_coords(realization=index)
     metrics = ds.drop_dims("time").to_dataframe()
@@ -252,4 +253,4 @@ def _assemble(study: Study, out: Path, chunks) -> None:
             traces = xr.concat([xr.load_dataset(p) for p in kept], dim="realization")
             atomic_write(out / folder.traces_file(spec.name), traces.to_netcdf)
     results = pd.concat(frames).reorder_levels(["experiment", "realization"]).sort_index()
-    atomic_write(out / folder.RESULTS, results.to_parquet)
+    atomic_write(out / folder.RESULTS, lambda p: folder.write_results(p, results, study))
