@@ -9,16 +9,20 @@ derives the step from the stability limit, calls
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
+from numba import get_num_threads
 
 from tolstack import validation as check
 from tolstack.experiment import Experiment
 from tolstack.kernel import layout as L
-from tolstack.kernel.ensemble import integrate
+from tolstack.kernel.ensemble import LANES, integrate
 from tolstack.kernel.layout import STATUS
+from tolstack.progress import bar as progress_bar
+from tolstack.progress import interactive
 from tolstack.train import BACKLASH_MODELS, MESH_MODELS, DriveTrain
 
 _BODY = ("motor", "gear 1", "gear 2", "gear 3", "gear 4", "load")
@@ -52,6 +56,8 @@ METRICS = {
     "force_peak1": (L.FORCE_PEAK1, "N", "peak |stage 1 mesh force|"),
     "force_peak2": (L.FORCE_PEAK2, "N", "peak |stage 2 mesh force|"),
 }
+GROUP = 64  # realizations per kernel call under a progress bar (at least a chunk a thread)
+WARN_BYTES = 1e9  # an output estimated above this is warned about before the run
 GAP_POSITIONS = {"centred": 0.0, "drive": 1.0, "back": -1.0}
 _MOTOR = {"fixed": L.MOTOR_FIXED, "speed": L.MOTOR_SPEED, "torque": L.MOTOR_TORQUE}
 
@@ -63,6 +69,7 @@ def simulate(
     gap_position="centred",
     dt: float | None = None,
     channels=None,
+    progress: bool | None = None,
 ) -> xr.Dataset:
     """Simulate ``experiment`` on ``train`` for every row of ``half_gaps``.
 
@@ -82,6 +89,13 @@ def simulate(
         It is shortened to divide ``output_dt`` (:func:`step_for`).
     channels : sequence of str, optional
         Traces to keep (names of :data:`CHANNELS`); default all; ``()`` keeps none.
+    progress : bool, optional
+        Show a tqdm bar of the realizations done; None (default): on where stderr is a
+        terminal or in a notebook. The realizations then run in groups of
+        :data:`GROUP`, one kernel call each: the same numbers, bit for bit.
+
+    An output estimated above :data:`WARN_BYTES` (1 GB) is warned about before the run
+    (:func:`output_bytes`); keep fewer ``channels`` or a longer ``output_dt``.
 
     Returns
     -------
@@ -131,8 +145,22 @@ def simulate(
         every=every,
         channels=names,
     )
-    run.integrate()
+    size = output_bytes(n, len(names), experiment.output_points + 1)
+    if size > WARN_BYTES:
+        warnings.warn(
+            f"simulate: the result will hold about {size / 1e9:.1f} GB "
+            f"({n} realizations x {len(names)} channels x {experiment.output_points + 1} "
+            "points); keep fewer `channels` or a longer `output_dt`.",
+            stacklevel=2,
+        )
+    run.integrate(interactive() if progress is None else bool(progress))
     return run.dataset(gaps, experiment, train)
+
+
+def output_bytes(realizations: int, channels: int, points: int) -> int:
+    """Bytes of a :func:`simulate` result: float64 traces plus the per-realization
+    metrics, status and half-gaps."""
+    return 8 * realizations * (channels * points + len(METRICS) + 3)
 
 
 @dataclass
@@ -151,30 +179,38 @@ class KernelRun:
     metrics: np.ndarray = field(init=False)
     status: np.ndarray = field(init=False)
 
-    def integrate(self) -> None:
-        """Run :func:`tolstack.kernel.ensemble.integrate`."""
+    def integrate(self, progress: bool = False) -> None:
+        """Run :func:`tolstack.kernel.ensemble.integrate`; with ``progress``, in groups
+        of :data:`GROUP` realizations under a tqdm bar (each realization independent of
+        the others, so the numbers are the same)."""
         n = self.x0.shape[0]
         self.out = np.empty((n, len(self.channels), self.n_steps // self.every + 1))
         self.metrics = np.empty((n, L.NMETRIC))
         self.status = np.empty(n, dtype=np.int8)
         mesh, harmonics, backlash, motor = self.switches
         codes = np.array([CHANNELS[c][0] for c in self.channels], np.int64)
-        integrate(
-            self.x0,
-            self.params,
-            mesh,
-            harmonics,
-            backlash,
-            motor,
-            *self.excitation,
-            self.dt,
-            self.n_steps,
-            self.every,
-            codes,
-            self.out,
-            self.metrics,
-            self.status,
-        )
+        step = max(GROUP, LANES * get_num_threads()) if progress else n
+        bar = progress_bar(n, "simulate", progress, unit="realization")
+        for lo in range(0, n, step):
+            part = slice(lo, min(lo + step, n))
+            integrate(
+                self.x0[part],
+                self.params[part],
+                mesh,
+                harmonics,
+                backlash,
+                motor,
+                *self.excitation,
+                self.dt,
+                self.n_steps,
+                self.every,
+                codes,
+                self.out[part],
+                self.metrics[part],
+                self.status[part],
+            )
+            bar.update(part.stop - part.start)
+        bar.close()
 
     def dataset(self, gaps, experiment, train) -> xr.Dataset:
         """The labelled result (see :func:`simulate`)."""
