@@ -24,6 +24,7 @@ from SALib.analyze import sobol as salib_sobol
 from SALib.sample import morris as morris_sample
 from SALib.sample import sobol as sobol_sample
 from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
 from tolstack.gears import Chain
 from tolstack.results import RETURN_DIFFERENCE, Results, half_gaps
@@ -208,9 +209,13 @@ def moment_independent(results: Results, outputs=None, seed: int = 0) -> pd.Data
 
 def _delta_and_pawn(plan, x, y, seed):
     """SALib's delta and PAWN; the notices SALib's delta prints on binning (it resets
-    the warning filters itself) are recorded and dropped, and its warning format put back."""
+    the warning filters itself) are recorded and dropped, and its warning format put back.
+
+    BLAS runs on one thread meanwhile: delta's thousands of tiny kernel-density solves
+    otherwise spend most of their time waking BLAS threads (5x slower on a busy 2-core
+    machine), for the same numbers."""
     formatting = warnings.formatwarning
-    with warnings.catch_warnings(record=True):
+    with warnings.catch_warnings(record=True), threadpool_limits(1, user_api="blas"):
         d = salib_delta.analyze(plan, x, y, seed=seed, num_resamples=DELTA_RESAMPLES)
         p = salib_pawn.analyze(plan, x, y, S=10, seed=seed)
     warnings.formatwarning = formatting
