@@ -57,8 +57,10 @@ def test_report_figures_and_links(tmp_path):
     run_study(load_study(path), out, progress=False)
     index = write_report(out)
     page = index.read_text()
-    links = re.findall(r"(?:src|href)='([^']+)'", page)
+    links = re.findall(r"(?:src|href)='([^'#][^']*)'", page)
     assert links and all((out / link).is_file() for link in links)
+    anchors = re.findall(r"href='#([^']+)'", page)
+    assert anchors and all(f"id='{a}'" in page for a in anchors)
     markdown = (out / "report.md").read_text()
     for link in re.findall(r"\]\(([^)]+)\)", markdown):
         assert (out / link).is_file(), link

@@ -1,23 +1,48 @@
-"""Figures, drawn with seaborn on matplotlib's file-only Agg backend."""
+"""Figures, drawn with seaborn on matplotlib figures of their own (no pyplot state, so
+they save the same from a script, a test or a notebook, and show in a notebook).
+
+Every axis says its quantity and unit (:func:`tolstack.labels.label` for ids), every
+drawn line has a legend entry, and angles and speeds are shown in mrad and mrad/s
+throughout.
+"""
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+import seaborn as sns
+from matplotlib.figure import Figure
+from scipy import stats
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import seaborn as sns  # noqa: E402
-from scipy import stats  # noqa: E402
+from tolstack.labels import label as engineering_label
 
 sns.set_theme(style="whitegrid", context="notebook")
 
+MILLI = 1e3  # rad -> mrad, rad/s -> mrad/s for display
+DPI = 120
 
-def return_difference_histogram(
-    values, closed_form, spec: float | None = None, path=None
-) -> plt.Figure:
-    """Histogram of sampled return difference [arcmin] over the closed-form normal.
+
+def _figure(width, height):
+    fig = Figure(figsize=(width, height), layout="constrained")
+    return fig, fig.subplots()
+
+
+def _save(fig, path):
+    if path is not None:
+        fig.savefig(path, dpi=DPI)
+    return fig
+
+
+def fd_bins(values) -> np.ndarray:
+    """Histogram bin edges by the Freedman-Diaconis rule: width ``2 IQR / n^(1/3)``
+    (one bin where the values do not spread)."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    return np.histogram_bin_edges(x, bins="fd" if np.ptp(x) > 0 else 1)
+
+
+def return_difference_histogram(values, closed_form, spec: float | None = None, path=None):
+    """Histogram of sampled return difference [arcmin] (Freedman-Diaconis bins) over the
+    closed-form normal, with its probable and worst-case ranges and the spec.
 
     Parameters
     ----------
@@ -28,93 +53,120 @@ def return_difference_histogram(
     spec : float, optional
         Specification limit [arcmin], drawn as a vertical line.
     path : path-like, optional
-        Where to save the PNG; the figure is closed after saving.
+        Where to save the PNG.
     """
-    fig, ax = plt.subplots(figsize=(7, 4))
-    sns.histplot(np.asarray(values), stat="density", bins=80, ax=ax, label="Monte Carlo")
+    fig, ax = _figure(7, 4)
+    x = np.asarray(values)
+    sns.histplot(x, stat="density", bins=fd_bins(x), ax=ax, label=f"Monte Carlo, {x.size} samples")
     a = closed_form.angle
-    x = np.linspace(a.worst_min, a.worst_max, 400)
+    grid = np.linspace(a.worst_min, a.worst_max, 400)
     ax.plot(
-        x,
-        stats.norm.pdf(x, a.mean, a.rss / 3.0),
+        grid,
+        stats.norm.pdf(grid, a.mean, a.rss / 3.0),
         color="C3",
         label="closed form, normal (±3σ = RSS)",
     )
-    for edge in (a.probable_min, a.probable_max):
-        ax.axvline(edge, color="C3", ls=":", lw=1)
-    ax.axvline(a.worst_max, color="k", ls="--", lw=1, label="worst case")
+    for k, edge in enumerate((a.probable_min, a.probable_max)):
+        ax.axvline(edge, color="C3", ls=":", lw=1.2, label="probable range (RSS)" if k else None)
+    for k, edge in enumerate((a.worst_min, a.worst_max)):
+        ax.axvline(edge, color="k", ls="--", lw=1, label="worst case" if k else None)
     if spec is not None:
-        ax.axvline(spec, color="C1", lw=2, label=f"spec {spec:g}'")
-    ax.set_xlabel("return difference at the output shaft [arcmin]")
+        ax.axvline(spec, color="C1", lw=2, label=f"spec {spec:g} arcmin")
+    ax.set_xlabel(engineering_label("return_difference_arcmin"))
     ax.set_ylabel("density [1/arcmin]")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-    return fig
+    return _save(fig, path)
 
 
-def _save(fig, path):
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-    return fig
+def _label_rows(x, span, rows=3, fraction=0.02):
+    """A row (0 .. rows-1) for the label at each of the sorted positions ``x``: the
+    first row whose last label is at least ``fraction * span`` before it, so labels
+    that would touch go to the rows below."""
+    last = np.full(rows, -np.inf)
+    chosen = []
+    for value in x:
+        free = np.nonzero(value - last >= fraction * span)[0]
+        row = int(free[0]) if free.size else int(np.argmin(last))
+        last[row] = value
+        chosen.append(row)
+    return chosen
 
 
-def pinion_speed(time, speed, points, motor_speed: float, path=None) -> plt.Figure:
-    """Paper Fig. 2: first-stage pinion speed [rad/s] with its fluctuation points marked.
+def pinion_speed(time, speed, points, motor_speed: float, path=None, window: float = 0.05):
+    """Paper Fig. 2: first-stage pinion speed [mrad/s] with its fluctuation points.
 
-    ``points`` is the table of :func:`tolstack.response.fluctuation_points`.
+    ``speed`` and ``motor_speed`` are in rad/s; ``points`` is the table of
+    :func:`tolstack.response.fluctuation_points` (numbered from 1 as in Table 1). Each
+    point is marked at the tip of its burst (the largest deviation within ``window``
+    [s]) and numbered along the top of the plot, in up to three rows so that no two
+    numbers touch; the vertical range holds every burst from the first point on.
     """
-    fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(time, speed, lw=0.6, color="C0", label="gear 1 (pinion)")
-    ax.axhline(motor_speed, color="k", lw=0.8, ls=":", label=f"motor {motor_speed:g} rad/s")
-    marked = np.asarray(speed)[np.searchsorted(time, points["time"].to_numpy())]
-    ax.plot(
-        points["time"],
-        marked,
-        "o",
-        mfc="none",
-        color="C3",
-        label="fluctuation points",
-    )
-    for k, (t, w) in enumerate(zip(points["time"], marked, strict=True), start=1):
+    t = np.asarray(time)
+    w = MILLI * np.asarray(speed)
+    reference = MILLI * motor_speed
+    fig, ax = _figure(9, 4.2)
+    ax.plot(t, w, lw=0.6, color="C0", label="gear 1 (pinion)")
+    ax.axhline(reference, color="k", lw=0.8, ls=":", label=f"motor {reference:.5g} mrad/s")
+    tips = []
+    for tp in points["time"].to_numpy():
+        near = np.nonzero(np.abs(t - tp) <= window / 2)[0]
+        near = near if near.size else [np.searchsorted(t, tp).clip(0, t.size - 1)]
+        tips.append(near[np.argmax(np.abs(w[near] - reference))])
+    tips = np.asarray(tips, dtype=int)
+    ax.plot(t[tips], w[tips], "o", mfc="none", color="C3", label="fluctuation points (Table 1)")
+    span = np.ptp(t)
+    for k, row in enumerate(_label_rows(t[tips], span)):
         ax.annotate(
-            str(k),
-            (t, w),
-            textcoords="offset points",
-            xytext=(3, 6),
-            fontsize=8,
+            str(k + 1),
+            (t[tips[k]], 1.0 - 0.06 * row),
+            xycoords=("data", "axes fraction"),
+            va="top",
+            ha="center",
+            fontsize=7,
             color="C3",
         )
-    spread = 5 * np.abs(points["deviation"]).max() if len(points) else 0.01 * motor_speed
-    ax.set_ylim(motor_speed - spread, motor_speed + spread)
+        ax.axvline(t[tips[k]], color="C3", lw=0.3, alpha=0.4)
+    start = t[tips].min() - 0.02 * span if tips.size else t[t.size // 2]
+    after = t >= start
+    spread = np.abs(w[after] - reference).max() if after.any() else 0.01 * reference
+    ax.set_ylim(reference - 1.15 * spread, reference + 1.45 * spread)  # room for the numbers
+    if np.abs(w - reference).max() > 1.15 * spread:
+        ax.text(
+            0.01,
+            0.02,
+            "start-up transient off scale",
+            transform=ax.transAxes,
+            fontsize=7,
+            color="0.3",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.85},
+        )
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("pinion speed [rad/s]")
+    ax.set_ylabel("pinion speed [mrad/s]")
     ax.legend(fontsize=8, loc="lower right")
     return _save(fig, path)
 
 
-def load_speed(time, speeds: dict, mean_speed: float, path=None) -> plt.Figure:
-    """Paper Fig. 3: load speed [rad/s], one line per labelled trace in ``speeds``."""
-    fig, ax = plt.subplots(figsize=(9, 4))
-    for k, (label, w) in enumerate(speeds.items()):
-        ax.plot(time, w, lw=0.7, color=f"C{k}", label=label)
-    ax.axhline(mean_speed, color="k", lw=0.8, ls=":", label=f"kinematic {mean_speed:.7f} rad/s")
-    ax.set_ylim(0.0, 2.5 * mean_speed)
+def load_speed(time, speeds: dict, mean_speed: float, path=None):
+    """Paper Fig. 3: load speed [mrad/s], one line per labelled trace of ``speeds``
+    [rad/s], and the kinematic speed ``mean_speed`` [rad/s]."""
+    fig, ax = _figure(9, 4)
+    for k, (name, w) in enumerate(speeds.items()):
+        ax.plot(time, MILLI * np.asarray(w), lw=0.7, color=f"C{k}", label=name)
+    mean = MILLI * mean_speed
+    ax.axhline(mean, color="k", lw=0.8, ls=":", label=f"kinematic {mean:.5g} mrad/s")
+    ax.set_ylim(0.0, 2.5 * mean)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("load speed [rad/s]")
+    ax.set_ylabel("load speed [mrad/s]")
     ax.legend(fontsize=8)
     return _save(fig, path)
 
 
-def load_response(time, angles: dict, release: float, path=None) -> plt.Figure:
-    """Paper Fig. 4: load angle [mrad] after a torque pulse, with and without backlash."""
-    fig, ax = plt.subplots(figsize=(9, 4))
-    for k, (label, a) in enumerate(angles.items()):
-        ax.plot(time, 1e3 * np.asarray(a), lw=0.8, color=f"C{k}", label=label)
+def load_response(time, angles: dict, release: float, path=None):
+    """Paper Fig. 4: load angle [mrad] after a torque pulse, one line per labelled trace
+    of ``angles`` [rad]."""
+    fig, ax = _figure(9, 4)
+    for k, (name, a) in enumerate(angles.items()):
+        ax.plot(time, MILLI * np.asarray(a), lw=0.8, color=f"C{k}", label=name)
     ax.axvline(release, color="k", lw=0.8, ls=":", label="torque released")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("load angle [mrad]")
@@ -122,11 +174,12 @@ def load_response(time, angles: dict, release: float, path=None) -> plt.Figure:
     return _save(fig, path)
 
 
-def contribution_bars(shares, path=None) -> plt.Figure:
-    """The chain's closed-form variance shares [%] per tolerance, largest first."""
+def contribution_bars(shares, path=None):
+    """The chain's closed-form variance shares [%] per tolerance, largest on top."""
     shares = shares.sort_values(ascending=True)
-    fig, ax = plt.subplots(figsize=(7, 0.4 * len(shares) + 1.2))
-    ax.barh(shares.index, shares.values, color="C0")
+    names = [engineering_label(n) for n in shares.index]
+    fig, ax = _figure(4.5 + 0.075 * max(map(len, names), default=0), 0.4 * len(shares) + 1.2)
+    ax.barh(names, shares.values, color="C0")
     for y, v in enumerate(shares.values):
         ax.text(v, y, f" {v:.1f} %", va="center", fontsize=8)
     ax.set_xlabel("share of the return difference's variance [%]")
@@ -134,35 +187,51 @@ def contribution_bars(shares, path=None) -> plt.Figure:
     return _save(fig, path)
 
 
-def index_bars(table, value: str, conf: str, title: str, path=None) -> plt.Figure:
-    """Sensitivity indices with their confidence intervals; grey where the interval
-    contains zero (not distinguishable from zero). ``table`` is indexed by input."""
+def index_bars(table, value: str, conf: str, title: str, path=None, name: str | None = None):
+    """Sensitivity indices ``table[value]`` with their 95 % intervals ``table[conf]``,
+    one bar per input (``table``'s index, shown by its engineering label); grey, and
+    labelled right of its interval, where the interval contains zero (not
+    distinguishable from zero). ``name`` is the index's name on the axis (default
+    ``value``)."""
     t = table.sort_values(value)
-    fig, ax = plt.subplots(figsize=(7, 0.4 * len(t) + 1.2))
-    clear = (t[value] - t[conf]) > 0
+    names = [engineering_label(n) for n in t.index]
+    fig, ax = _figure(4.5 + 0.075 * max(map(len, names), default=0), 0.4 * len(t) + 1.4)
+    clear = ((t[value] - t[conf]) > 0).to_numpy()
+    y = np.arange(len(t))
     ax.barh(
-        t.index,
+        y,
         t[value],
         xerr=t[conf],
         color=np.where(clear, "C0", "0.8"),
         capsize=3,
         error_kw={"lw": 1},
     )
-    for y, ok in enumerate(clear):
-        if not ok:
-            ax.text(0, y, "  not distinguishable from 0", va="center", fontsize=7, color="0.3")
+    ax.set_yticks(y, names)
+    right = (t[value].clip(lower=0) + t[conf]).to_numpy()
+    for k in np.nonzero(~clear)[0]:
+        ax.annotate(
+            "not distinguishable from 0",
+            (right[k], y[k]),
+            textcoords="offset points",
+            xytext=(6, 0),
+            va="center",
+            fontsize=7,
+            color="0.3",
+        )
+    top = right.max() if len(right) else 1.0
+    ax.set_xlim(min(0.0, (t[value] - t[conf]).min()), top * (1.6 if (~clear).any() else 1.1))
     ax.axvline(0, color="k", lw=0.8)
-    ax.set_xlabel(f"{value} (bars: {conf})")
+    ax.set_xlabel(f"{name or value} (bars: 95 % interval)")
     ax.set_title(title, fontsize=10)
     return _save(fig, path)
 
 
-def percentile_bands(time, traces, label: str, scale: float = 1.0, path=None) -> plt.Figure:
+def percentile_bands(time, traces, label: str, scale: float = 1.0, path=None):
     """5-95 % and 25-75 % bands and the median of an ensemble of traces
     (``traces`` shape (realizations, time)), multiplied by ``scale`` for display."""
     x = np.asarray(traces) * scale
     q = np.nanpercentile(x, [5, 25, 50, 75, 95], axis=0)
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _figure(9, 4)
     ax.fill_between(time, q[0], q[4], color="C0", alpha=0.2, lw=0, label="5-95 %")
     ax.fill_between(time, q[1], q[3], color="C0", alpha=0.4, lw=0, label="25-75 %")
     ax.plot(time, q[2], color="C0", lw=0.8, label="median")
