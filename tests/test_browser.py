@@ -159,6 +159,8 @@ def test_report_renders_in_chromium(tmp_path):
     finally:
         driver.quit()
     print(f"screenshot: {shot} ({count} images, page {height} px tall)")
+    if os.environ.get("TOLSTACK_SCREENSHOT"):
+        shutil.copy(shot, os.environ["TOLSTACK_SCREENSHOT"])
     assert shot.is_file()
     width, shot_height = _png_size(shot)
     assert shot_height > 1000, f"screenshot only {width}x{shot_height}"

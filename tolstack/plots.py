@@ -55,7 +55,7 @@ def return_difference_histogram(values, closed_form, spec: float | None = None, 
     path : path-like, optional
         Where to save the PNG.
     """
-    fig, ax = _figure(7, 4)
+    fig, ax = _figure(9, 4)
     x = np.asarray(values)
     sns.histplot(x, stat="density", bins=fd_bins(x), ax=ax, label=f"Monte Carlo, {x.size} samples")
     a = closed_form.angle
@@ -74,7 +74,7 @@ def return_difference_histogram(values, closed_form, spec: float | None = None, 
         ax.axvline(spec, color="C1", lw=2, label=f"spec {spec:g} arcmin")
     ax.set_xlabel(engineering_label("return_difference_arcmin"))
     ax.set_ylabel("density [1/arcmin]")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path)
 
 
@@ -191,26 +191,28 @@ def index_bars(table, value: str, conf: str, title: str, path=None, name: str | 
     """Sensitivity indices ``table[value]`` with their 95 % intervals ``table[conf]``,
     one bar per input (``table``'s index, shown by its engineering label); grey, and
     labelled right of its interval, where the interval contains zero (not
-    distinguishable from zero). ``name`` is the index's name on the axis (default
-    ``value``)."""
+    distinguishable from zero); an index SALib could not estimate (NaN) is labelled
+    so. ``name`` is the index's name on the axis (default ``value``)."""
     t = table.sort_values(value)
     names = [engineering_label(n) for n in t.index]
     fig, ax = _figure(4.5 + 0.075 * max(map(len, names), default=0), 0.4 * len(t) + 1.4)
-    clear = ((t[value] - t[conf]) > 0).to_numpy()
+    missing = (t[value].isna() | t[conf].isna()).to_numpy()
+    v, c = t[value].fillna(0.0).to_numpy(), t[conf].fillna(0.0).to_numpy()
+    clear = ((v - c) > 0) & ~missing
     y = np.arange(len(t))
     ax.barh(
         y,
-        t[value],
-        xerr=t[conf],
+        v,
+        xerr=c,
         color=np.where(clear, "C0", "0.8"),
         capsize=3,
         error_kw={"lw": 1},
     )
     ax.set_yticks(y, names)
-    right = (t[value].clip(lower=0) + t[conf]).to_numpy()
+    right = v.clip(min=0.0) + c
     for k in np.nonzero(~clear)[0]:
         ax.annotate(
-            "not distinguishable from 0",
+            "not estimated" if missing[k] else "not distinguishable from 0",
             (right[k], y[k]),
             textcoords="offset points",
             xytext=(6, 0),
@@ -218,8 +220,8 @@ def index_bars(table, value: str, conf: str, title: str, path=None, name: str | 
             fontsize=7,
             color="0.3",
         )
-    top = right.max() if len(right) else 1.0
-    ax.set_xlim(min(0.0, (t[value] - t[conf]).min()), top * (1.6 if (~clear).any() else 1.1))
+    top = right.max() if len(right) and right.max() > 0 else 1.0
+    ax.set_xlim(min(0.0, (v - c).min(initial=0.0)), top * (1.6 if (~clear).any() else 1.1))
     ax.axvline(0, color="k", lw=0.8)
     ax.set_xlabel(f"{name or value} (bars: 95 % interval)")
     ax.set_title(title, fontsize=10)

@@ -136,26 +136,21 @@ def _markdown(shown: pd.DataFrame) -> str:
 
 
 def _html(shown: pd.DataFrame) -> str:
+    """An HTML table of texts: a column of numbers is right-aligned, pass and fail
+    coloured."""
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in shown.columns)
+    numeric = [
+        len(shown) > 0 and all(_NUMBER.match(str(v)) or str(v) in ("", "–") for v in shown[c])
+        for c in shown.columns
+    ]
     rows = []
     for row in shown.itertuples(index=False):
         cells = []
-        for value in row:
+        for value, number in zip(row, numeric, strict=True):
             text = str(value)
-            css = (
-                "pass"
-                if text == "pass"
-                else "fail"
-                if text == "fail"
-                else "num"
-                if _NUMBER.match(text)
-                else ""
-            )
-            cells.append(
-                f"<td class='{css}'>{html.escape(text)}</td>"
-                if css
-                else f"<td>{html.escape(text)}</td>"
-            )
+            css = {"pass": "pass", "fail": "fail"}.get(text, "num" if number else "")
+            attribute = f" class='{css}'" if css else ""
+            cells.append(f"<td{attribute}>{html.escape(text)}</td>")
         rows.append(f"<tr>{''.join(cells)}</tr>")
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
 
@@ -194,7 +189,10 @@ def quantity(value: float, unit: str) -> str:
 
 
 def _bound(x, conf) -> str:
-    """``index ± half-interval``, two decimals (or three significant digits if small)."""
+    """``index ± half-interval``, two decimals (or two significant digits if small);
+    '–' where the index could not be estimated."""
+    if not (np.isfinite(x) and np.isfinite(conf)):
+        return "–"
     if abs(x) >= 0.01 or x == 0:
         return f"{x:.2f} ± {conf:.2f}"
     return f"{x:.2g} ± {conf:.2g}"
