@@ -1,13 +1,20 @@
 """The report: every figure exists and is a real image, the HTML links only to files
-that exist, and the decision appears."""
+that exist, it opens with its answer, its tables show what the analyses computed as an
+engineer reads it (units, percentages, pass/fail, no Python tuples), and its analyses
+show progress."""
 
+import contextlib
+import io
 import re
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from tests.test_study import TINY
+from tolstack import analysis
 from tolstack.report import write_report
+from tolstack.results import open_results
 from tolstack.runner import run_study
 from tolstack.studyfile import load_study
 
@@ -42,7 +49,11 @@ lower = 25
 """
 
 
-def test_report_figures_and_links(tmp_path):
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """A run of the tiny study with specs and classes, and its report with a bar:
+    ``(folder, what the bar wrote on stderr)``."""
+    tmp_path = tmp_path_factory.mktemp("report")
     path = tmp_path / "tiny.toml"
     path.write_text(
         TINY.format(chunk=8, duration=0.02)
@@ -55,8 +66,15 @@ def test_report_figures_and_links(tmp_path):
     )
     out = tmp_path / "out"
     run_study(load_study(path), out, progress=False)
-    index = write_report(out)
-    page = index.read_text()
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        write_report(out, progress=True)
+    return out, err.getvalue()
+
+
+def test_report_figures_and_links(report):
+    out, _ = report
+    page = (out / "index.html").read_text()
     links = re.findall(r"(?:src|href)='([^'#][^']*)'", page)
     assert links and all((out / link).is_file() for link in links)
     anchors = re.findall(r"href='#([^']+)'", page)
@@ -83,3 +101,63 @@ def test_report_figures_and_links(tmp_path):
     for table in ("decision", "sobol_return_difference", "delta_outputs", "inputs"):
         for ext in ("csv", "md", "html"):
             assert (out / "tables" / f"{table}.{ext}").stat().st_size > 0
+
+
+def test_the_analyses_show_progress(report):
+    _, err = report
+    # the decision, the return difference's indices, 2 outputs' delta, 4 sections
+    assert "report" in err and "8/8" in err
+
+
+def test_the_report_opens_with_its_answer(report):
+    out, _ = report
+    markdown = (out / "report.md").read_text()
+    first = markdown.split("\n\n")[1]  # the paragraph after the title
+    assert first.startswith("**Buy 'as drawn'** (relative cost 1): it is the cheapest")
+    assert "Gear 4 tooth thickness carries" in first
+    page = (out / "index.html").read_text()
+    assert page.index("<p class='answer'>") < page.index("<h2")
+    assert "<style>" in page and "<nav>" in page
+
+
+def test_tables_read_as_an_engineers_and_show_the_computed_numbers(report):
+    out, _ = report
+    texts = [(out / "report.md").read_text()]
+    texts += [p.read_text() for p in (out / "tables").glob("*.md")]
+    for text in texts:
+        assert "('" not in text  # no tuples as row labels
+        assert not re.search(r"\b(True|False)\b", text)
+    res = open_results(out)
+    study = load_study(out / "study.toml")
+    specs, classes = study.analyses["specs"], study.analyses["classes"]
+    table, cheapest = analysis.decision_table(res, specs, classes, seed=2)
+    assert cheapest == "as drawn"
+    decision = (out / "tables" / "decision.md").read_text().splitlines()
+    header = [c.strip() for c in decision[0].strip("|").split("|")]
+    assert header[:8] == [
+        "class",
+        "spec",
+        "cost",
+        "mean",
+        "p95",
+        "p99.73",
+        "out of spec (95 % interval)",
+        "pass",
+    ]
+    rows = [[c.strip() for c in re.split(r"(?<!\\)\|", line.strip("|"))] for line in decision[2:]]
+    assert len(rows) == len(table) == 4
+    for cells, ((name, _), row) in zip(rows, table.iterrows(), strict=True):
+        assert cells[0] == name
+        assert cells[7] == ("pass" if row["pass"] else "fail")
+        shown = [float(v) for v in re.findall(r"[\d.]+(?= %)", cells[6])]
+        expected = 100 * row[["out_of_spec", "out_of_spec_low", "out_of_spec_high"]].to_numpy()
+        np.testing.assert_allclose(shown, expected.astype(float), atol=5e-4 + 5e-3 * expected)
+        if cells[1].startswith("return difference"):
+            assert cells[1] == "return difference at the output shaft ≤ 6' at 99.73 %"
+            assert cells[5] == f"{row['p99.73']:.2f}'"
+        else:
+            assert cells[1] == "pulse: peak \\|stage 2 mesh deflection\\| ≤ 0.001 m at 95 %"
+            assert cells[5] == f"{row['p99.73']:.3g} m"
+    inputs = (out / "tables" / "inputs.md").read_text()
+    assert "gear 4 tooth thickness" in inputs and "% of nominal" in inputs
+    assert "stage2.gear4" not in (out / "report.md").read_text()
