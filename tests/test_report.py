@@ -150,8 +150,10 @@ def test_tables_read_as_an_engineers_and_show_the_computed_numbers(report):
         assert cells[0] == name
         assert cells[7] == ("pass" if row["pass"] else "fail")
         shown = [float(v) for v in re.findall(r"[\d.]+(?= %)", cells[6])]
-        expected = 100 * row[["out_of_spec", "out_of_spec_low", "out_of_spec_high"]].to_numpy()
-        np.testing.assert_allclose(shown, expected.astype(float), atol=5e-4 + 5e-3 * expected)
+        expected = 100 * row[["out_of_spec", "out_of_spec_low", "out_of_spec_high"]].to_numpy(float)
+        assert len(shown) == 3, cells[6]
+        # three significant digits, at most three decimals
+        assert np.all(np.abs(np.subtract(shown, expected)) <= 5e-4 + 5e-3 * expected), cells[6]
         if cells[1].startswith("return difference"):
             assert cells[1] == "return difference at the output shaft ≤ 6' at 99.73 %"
             assert cells[5] == f"{row['p99.73']:.2f}'"
