@@ -54,7 +54,7 @@ def constructed_results(n=4000, failed=()):
             ts.Stage(
                 module=0.5,
                 teeth=(18, 180),
-                thickness=(D(60, 0, "uniform"), D(60, 0, "uniform")),
+                thickness=(D(45, 15, "uniform"), D(45, 15, "uniform")),
                 centre_distance=D.symmetric(30, distribution="uniform"),
             )
             for _ in range(2)

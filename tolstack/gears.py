@@ -23,6 +23,39 @@ from tolstack.return_difference import (
 )
 from tolstack.tolerance import Deviation
 
+SIGN_HINT = (
+    "Tooth-thickness deviations here are positive where they open the backlash; the "
+    "standards print them negative (thinner teeth): use "
+    "Deviation.from_standard(upper=-20, lower=-45) for those."
+)
+NEGATIVE_ROUNDING = 1e-9  # µm: a sampled backlash this far below zero is rounding, taken as 0
+
+
+def least_backlash(pressure_angle: float, thickness, centre_distance) -> float:
+    """Circumferential backlash ``j_t`` [µm] with every deviation at its lower limit:
+    ``2 tan(alpha) (E_1 + E_2 + f)`` (MODEL.md §1)."""
+    lower = sum(d.lower for d in (*thickness, centre_distance))
+    return 2.0 * math.tan(math.radians(pressure_angle)) * lower
+
+
+def _is_pair(value) -> bool:
+    return not isinstance(value, str) and hasattr(value, "__len__") and len(value) == 2
+
+
+class NegativeBacklash(ValueError):
+    """A sampled backlash below zero: the tails of a stage's laws reach past its band.
+
+    Attributes ``stage`` (1-based), ``sample`` (the row's index) and ``value`` [µm].
+    """
+
+    def __init__(self, stage: int, sample, value: float):
+        self.stage, self.sample, self.value = stage, sample, value
+        super().__init__(
+            f"`{backlash_column(stage)}` = {value:.4g} at sample {sample}: must be >= 0 (the "
+            "teeth would interfere); the tails of this stage's normal laws reach below zero "
+            "backlash: use distribution='truncated_normal', or a band further from zero."
+        )
+
 
 @dataclass(frozen=True)
 class Stage:
@@ -51,18 +84,34 @@ class Stage:
 
     def __post_init__(self):
         object.__setattr__(self, "module", check.positive("module", self.module))
-        if len(self.teeth) != 2:
-            raise ValueError(f"`teeth` = {self.teeth!r}: must be (driving, driven).")
+        if not _is_pair(self.teeth):
+            raise ValueError(f"`teeth` = {self.teeth!r}: must be a pair (driving, driven).")
         teeth = tuple(check.integer_at_least(f"teeth[{i}]", z, 1) for i, z in enumerate(self.teeth))
         object.__setattr__(self, "teeth", teeth)
         alpha = check.between("pressure_angle", self.pressure_angle, 0.0, 45.0)
         object.__setattr__(self, "pressure_angle", alpha)
-        if len(self.thickness) != 2 or not all(isinstance(t, Deviation) for t in self.thickness):
+        if self.contact_ratio < 1.0:
+            raise ValueError(
+                f"`teeth` = {teeth}: the contact ratio of these standard teeth, "
+                f"{self.contact_ratio:.3f}, must be >= 1 (a pair of teeth in contact at every "
+                "moment)."
+            )
+        pair = _is_pair(self.thickness)
+        if not pair or not all(isinstance(t, Deviation) for t in self.thickness):
             raise ValueError(
                 f"`thickness` = {self.thickness!r}: must be two Deviation (driving, driven)."
             )
         if not isinstance(self.centre_distance, Deviation):
             raise ValueError(f"`centre_distance` = {self.centre_distance!r}: must be a Deviation.")
+        least = least_backlash(alpha, self.thickness, self.centre_distance)
+        if least < 0.0:
+            field = "thickness" if min(t.lower for t in self.thickness) < 0 else "centre_distance"
+            lows = ", ".join(f"{d.lower:g}" for d in (*self.thickness, self.centre_distance))
+            raise ValueError(
+                f"`{field}` = {getattr(self, field)!r}: the lower limits ({lows} µm) give a "
+                f"backlash of {least:.3g} µm, which must be >= 0 (the teeth would interfere). "
+                f"{SIGN_HINT}"
+            )
 
     @property
     def ratio(self) -> float:
@@ -168,10 +217,13 @@ class Chain:
         return sample_chain(self, n, seed, method, constant)
 
     def half_gaps(self, samples: pd.DataFrame) -> np.ndarray:
-        """Line-of-action half-gaps [m], shape (n, stages), of sampled backlash."""
-        return np.column_stack(
-            [
-                s.half_gap(samples[backlash_column(k + 1)].to_numpy())
-                for k, s in enumerate(self.stages)
-            ]
-        )
+        """Line-of-action half-gaps [m], shape (n, stages), of sampled backlash; a
+        negative backlash raises :class:`NegativeBacklash`."""
+        gaps = []
+        for k, s in enumerate(self.stages):
+            backlash = samples[backlash_column(k + 1)].to_numpy()
+            j = int(np.argmin(backlash)) if backlash.size else 0
+            if backlash.size and backlash[j] < -NEGATIVE_ROUNDING:
+                raise NegativeBacklash(k + 1, samples.index[j], float(backlash[j]))
+            gaps.append(s.half_gap(np.maximum(backlash, 0.0)))
+        return np.column_stack(gaps)

@@ -19,6 +19,9 @@ def wilson_interval(failures: int, n: int, confidence: float = 0.95) -> tuple[fl
     Returns ``(low, high)``, both in [0, 1].
     """
     n = check.integer_at_least("n", n, 1)
+    failures = check.integer_at_least("failures", failures, 0)
+    if failures > n:
+        raise ValueError(f"`failures` = {failures}: must be <= `n` = {n}.")
     confidence = check.between("confidence", confidence, 0.0, 1.0)
     z = special.ndtri(0.5 + confidence / 2.0)
     p = failures / n

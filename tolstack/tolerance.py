@@ -8,6 +8,7 @@ the distribution through :meth:`Deviation.quantile`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -60,6 +61,11 @@ class Deviation:
             raise ValueError(
                 f"`upper` = {self.upper!r}: must be >= `lower` = {self.lower!r} "
                 "(limit deviations in µm)."
+            )
+        if not math.isfinite(upper - lower):
+            raise ValueError(
+                f"`upper` = {self.upper!r}: the band `upper` - `lower` = {upper - lower!r} µm "
+                "must be finite."
             )
         check.one_of("distribution", self.distribution, DISTRIBUTIONS)
         check.positive("sigma_level", self.sigma_level)

@@ -155,7 +155,16 @@ class DriveTrain:
             check.positive("friction_smoothing_speed", self.friction_smoothing_speed),
         )
         check.one_of("mesh_stiffness_model", self.mesh_stiffness_model, tuple(MESH_MODELS))
-        check.integer_at_least("fourier_harmonics", self.fourier_harmonics, 1)
+        if np.any(self.pinion_teeth != np.round(self.pinion_teeth)):
+            raise ValueError(
+                f"`pinion_teeth` = {self.pinion_teeth.tolist()}: every element must be a "
+                "whole number of teeth."
+            )
+        object.__setattr__(
+            self,
+            "fourier_harmonics",
+            check.integer_at_least("fourier_harmonics", self.fourier_harmonics, 1),
+        )
         check.one_of("backlash_model", self.backlash_model, tuple(BACKLASH_MODELS))
 
     def replace(self, **changes) -> DriveTrain:
