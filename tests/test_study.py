@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tolstack.results import open_results
+from tolstack.results import FolderError, open_results
 from tolstack.runner import run_study
 from tolstack.studyfile import StudyError, load_study
 
@@ -146,7 +146,7 @@ def test_results_round_trip_through_open_results(tmp_path):
 
 def test_a_changed_study_file_is_not_mixed_into_old_results(tmp_path):
     run(write(tmp_path, chunk=5), tmp_path / "out")
-    with pytest.raises(StudyError, match="different study file"):
+    with pytest.raises(FolderError, match="different study file"):
         run(write(tmp_path, chunk=6), tmp_path / "out")
 
 

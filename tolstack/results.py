@@ -10,6 +10,13 @@ Layout of a results folder::
     chunks/<experiment>/<first>-<last>.nc        its kept traces, if any
     results.parquet        all metrics, one row per (experiment, realization)
     traces_<experiment>.nc the kept traces, assembled
+    .lock                  the advisory lock of the run writing the folder
+
+Every data file carries, in its own metadata (the Parquet schema's ``tolstack`` key, the
+netCDF attribute ``tolstack``), the study file's sha256 and the realization range it
+holds, so that a file from another run, another study or another place in the folder is
+recognised as foreign (:func:`read_parquet`, :func:`read_netcdf`); the manifest carries
+a checksum of what identifies the run (:func:`read_manifest`).
 
 :mod:`tolstack.runner` writes it through the names below; :mod:`tolstack.analysis` and
 :mod:`tolstack.report` read it through :class:`Results`. Nothing here imports numba.
@@ -17,12 +24,15 @@ Layout of a results folder::
 
 from __future__ import annotations
 
+import hashlib
 import json
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import xarray as xr
 
 from tolstack.kernel.layout import STATUS
@@ -32,11 +42,157 @@ STUDY = "study.toml"
 SAMPLES = "samples.parquet"
 RESULTS = "results.parquet"
 CHUNKS = "chunks"
+LOCK = ".lock"
+STAMP = "tolstack"  # key of each data file's own metadata
+# the manifest's entries that identify a run; its checksum covers them
+IDENTITY = ("name", "digest", "seed", "method", "realizations", "chunk", "created")
+IDENTITY_LATER = ("dt", "samples_sha256")  # added once the samples are drawn
 
 CASE = "case"  # a fixed case's name; None for a sampled realization
 RETURN_DIFFERENCE = "return_difference_arcmin"  # the chain's, at the output shaft
 # suffixes of the sampled inputs among the samples' columns
 INPUT_SUFFIXES = ("thickness_um", "centre_distance_um", "_percent", "gap_position_fraction")
+
+
+class FolderError(ValueError):
+    """A results folder, or a file in it, that cannot be used as it is; the message
+    names the file, what is wrong with it and what to do.
+
+    ``foreign`` is True for a whole, readable file of another run (another study file,
+    seed or realization range), False for a damaged or missing one.
+    """
+
+    def __init__(self, message: str, foreign: bool = False):
+        super().__init__(message)
+        self.foreign = foreign
+
+
+def inside(out: Path, relative) -> Path:
+    """``out / relative``, refused (:class:`FolderError`) unless it stays inside ``out``."""
+    path = Path(out) / relative
+    if not path.resolve().is_relative_to(Path(out).resolve()):
+        raise FolderError(
+            f"`{relative}`: leaves the results folder {out}; experiment names must be "
+            "identifiers (letters, digits, _ and -)."
+        )
+    return path
+
+
+def stamp(digest: str, lo: int, hi: int, **more) -> dict:
+    """The metadata every data file carries: the study's sha256 and the realizations
+    ``lo .. hi - 1`` it holds, plus ``more`` (experiment, step size)."""
+    return {"digest": digest, "realizations": [int(lo), int(hi)], **more}
+
+
+def _check_stamp(path: Path, found, expect: dict) -> None:
+    if not isinstance(found, dict):
+        raise FolderError(
+            f"{path}: carries no tolstack metadata: not written by this study's run.",
+            foreign=True,
+        )
+    for key, value in expect.items():
+        if found.get(key) != value:
+            raise FolderError(
+                f"{path}: belongs to another run ({key} {found.get(key)!r}, this run's {value!r}).",
+                foreign=True,
+            )
+
+
+def _damaged(path: Path, exc: Exception) -> FolderError:
+    if isinstance(exc, FileNotFoundError):
+        return FolderError(f"{path}: missing.")
+    reason = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else type(exc).__name__
+    return FolderError(f"{path}: damaged (cannot be read: {reason}).")
+
+
+def write_parquet(path, frame: pd.DataFrame, meta: dict) -> None:
+    """Write ``frame`` with ``meta`` in its schema metadata and page checksums."""
+    table = pa.Table.from_pandas(frame)
+    metadata = {**(table.schema.metadata or {}), STAMP.encode(): json.dumps(meta).encode()}
+    pq.write_table(table.replace_schema_metadata(metadata), path, write_page_checksum=True)
+
+
+def read_parquet(path, expect: dict, columns=None) -> pd.DataFrame:
+    """A Parquet file of a results folder, checked: readable (page checksums), its
+    metadata matching ``expect``, and with exactly ``columns`` (a set) if given;
+    :class:`FolderError` naming the file otherwise."""
+    path = Path(path)
+    try:
+        table = pq.read_table(path, page_checksum_verification=True)
+        frame = table.to_pandas()
+        found = json.loads((table.schema.metadata or {}).get(STAMP.encode(), b"null"))
+    except Exception as exc:  # noqa: BLE001 - any failure to read is damage
+        raise _damaged(path, exc) from None
+    _check_stamp(path, found, expect)
+    if columns is not None and set(frame.columns) != set(columns):
+        missing = sorted(set(columns) - set(frame.columns))
+        extra = sorted(set(frame.columns) - set(columns))
+        raise FolderError(f"{path}: damaged (columns missing {missing}, unexpected {extra}).")
+    return frame
+
+
+def write_netcdf(path, ds: xr.Dataset, meta: dict) -> None:
+    """Write ``ds`` with ``meta`` in its attributes and a Fletcher-32 checksum on
+    every variable."""
+    ds = ds.assign_attrs({STAMP: json.dumps(meta)})
+    encoding = {v: {"fletcher32": True} for v in ds.data_vars}
+    ds.to_netcdf(path, engine="netcdf4", encoding=encoding)
+
+
+def read_netcdf(path, expect: dict, variables=None) -> xr.Dataset:
+    """A netCDF file of a results folder, loaded and checked like :func:`read_parquet`."""
+    path = Path(path)
+    try:
+        ds = xr.load_dataset(path, engine="netcdf4")
+        found = json.loads(ds.attrs.get(STAMP, "null"))
+    except Exception as exc:  # noqa: BLE001 - any failure to read is damage
+        raise _damaged(path, exc) from None
+    _check_stamp(path, found, expect)
+    if variables is not None and set(ds.data_vars) != set(variables):
+        raise FolderError(
+            f"{path}: damaged (variables {sorted(ds.data_vars)}, expected {sorted(variables)})."
+        )
+    return ds
+
+
+def frame_digest(frame: pd.DataFrame) -> str:
+    """sha256 of a table's index, column names and values, the same before and after a
+    Parquet round trip."""
+    h = hashlib.sha256(json.dumps([str(c) for c in frame.columns]).encode())
+    h.update(np.asarray(frame.index, dtype=np.int64).tobytes())
+    for column in frame.columns:
+        values = frame[column]
+        if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
+            h.update(values.to_numpy(dtype=np.float64).tobytes())
+        else:
+            h.update(json.dumps([None if pd.isna(v) else str(v) for v in values]).encode())
+    return h.hexdigest()
+
+
+def manifest_checksum(manifest: dict) -> str:
+    """sha256 of the entries of a manifest that identify its run (:data:`IDENTITY`)."""
+    identity = {k: manifest.get(k) for k in (*IDENTITY, *IDENTITY_LATER)}
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()
+
+
+def read_manifest(path) -> dict:
+    """The manifest at ``path``, refused (:class:`FolderError`) when it is missing, not
+    JSON, not a manifest, or edited (its checksum does not match its entries)."""
+    path = Path(path)
+    try:
+        manifest = json.loads(path.read_text())
+    except Exception as exc:  # noqa: BLE001 - any failure to read is damage
+        raise _damaged(path, exc) from None
+    required = (*IDENTITY, "runs", "checksum")
+    missing = [k for k in required if not isinstance(manifest, dict) or k not in manifest]
+    if missing:
+        raise FolderError(f"{path}: not a tolstack manifest (missing {', '.join(missing)}).")
+    if manifest["checksum"] != manifest_checksum(manifest):
+        raise FolderError(
+            f"{path}: edited or damaged (its checksum does not match its entries); the run "
+            "it describes cannot be trusted."
+        )
+    return manifest
 
 
 def traces_file(experiment: str) -> str:
@@ -118,9 +274,12 @@ class Results:
 
     def __init__(self, path):
         self.path = Path(path)
+        if not self.path.is_dir():
+            what = "a file, not a folder" if self.path.exists() else "no such folder"
+            raise FolderError(f"{path}: {what}.")
         if not (self.path / MANIFEST).exists():
-            raise ValueError(f"`path` = {str(path)!r}: no study results there (no {MANIFEST}).")
-        self.manifest = json.loads((self.path / MANIFEST).read_text())
+            raise FolderError(f"{path}: no study results there (no {MANIFEST}).")
+        self.manifest = read_manifest(self.path / MANIFEST)
 
     @classmethod
     def from_frames(cls, samples: pd.DataFrame, metrics: pd.DataFrame, manifest=None) -> Results:
@@ -132,20 +291,29 @@ class Results:
         results.__dict__.update(samples=samples, metrics=metrics, traces={})
         return results
 
+    def _stamp(self, **more) -> dict:
+        return stamp(self.manifest["digest"], 0, self.manifest["realizations"], **more)
+
     @cached_property
     def samples(self) -> pd.DataFrame:
-        return pd.read_parquet(self.path / SAMPLES)
+        return read_parquet(self.path / SAMPLES, self._stamp())
 
     @cached_property
     def metrics(self) -> pd.DataFrame:
-        return pd.read_parquet(self.path / RESULTS)
+        if not (self.path / RESULTS).exists():
+            raise FolderError(
+                f"{self.path}: unfinished (no {RESULTS} yet); run the same `tolstack run` "
+                "command again to finish it."
+            )
+        return read_parquet(self.path / RESULTS, self._stamp())
 
     @cached_property
     def traces(self) -> dict[str, xr.Dataset]:
-        return {
-            p.stem.removeprefix("traces_"): xr.load_dataset(p)
-            for p in sorted(self.path.glob(traces_file("*")))
-        }
+        traces = {}
+        for p in sorted(self.path.glob(traces_file("*"))):
+            name = p.name.removeprefix("traces_").removesuffix(".nc")
+            traces[name] = read_netcdf(p, self._stamp(experiment=name))
+        return traces
 
     @property
     def status(self) -> pd.DataFrame:
@@ -199,7 +367,9 @@ class Results:
         """Per experiment and metric: count, mean, std, percentiles and failed count."""
         rows = {}
         for experiment, table in self.metrics.groupby(level="experiment"):
-            ok = table[table["status"] == 0].drop(columns="status").dropna(axis=1, how="all")
+            ok = table[table["status"] == 0].drop(columns="status")
+            if len(ok):  # with every realization failed, keep the columns: count 0
+                ok = ok.dropna(axis=1, how="all")
             stats = ok.describe(percentiles=[0.05, 0.5, 0.95]).T
             stats["failed"] = int((table["status"] != 0).sum())
             rows[experiment] = stats

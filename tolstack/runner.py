@@ -5,13 +5,24 @@ Every file is written under a temporary name and renamed, so a killed run leaves
 whole files; the same command then runs only the chunks that are missing. A
 realization's result depends on nothing but its own inputs and the study's step size,
 so chunk size, order and scheduler do not change a bit of it.
+
+What a run trusts of a folder it finds: an advisory lock (``.lock``) keeps a second run
+out; the manifest is written first, before any sample, and a damaged, edited or foreign
+one is refused, as is a ``samples.parquet`` of another study; every chunk is checked
+against the manifest (study sha256, experiment, realization range, step size, columns)
+and a damaged or foreign one is computed again, with a line saying so.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import json
 import os
 import platform
+import re
+import sys
 import time
 from datetime import UTC, datetime
 from importlib import metadata
@@ -23,11 +34,14 @@ import xarray as xr
 from tqdm import tqdm
 
 from tolstack import results as folder
+from tolstack.results import FolderError
 from tolstack.simulate import simulate, step_for
 from tolstack.study import Study
-from tolstack.studyfile import StudyError
 
 PACKAGES = ("tolstack", "numpy", "scipy", "numba", "pandas", "xarray", "pyarrow", "SALib")
+SCHEDULER = re.compile(r"(tcp|tls)://[^\s/:]+:\d{1,5}")
+CONNECT_TIMEOUT = "10s"  # to reach a --scheduler address before the samples are drawn
+_TEMPORARY = re.compile(r"\..+\.\d+\.tmp")  # atomic_write's names
 
 
 def atomic_write(path: Path, write) -> None:
@@ -36,6 +50,11 @@ def atomic_write(path: Path, write) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     write(tmp)
     os.replace(tmp, path)
+
+
+def _say(message: str) -> None:
+    """A line about the folder for the person running the study (stderr)."""
+    print(message, file=sys.stderr, flush=True)
 
 
 def step_sizes(study: Study, samples: pd.DataFrame) -> dict[str, float]:
@@ -89,18 +108,45 @@ def _responses(experiment, ds) -> pd.DataFrame:
 
 
 class _Chunk:
-    def __init__(self, out: Path, name: str, lo: int, hi: int):
-        self.name, self.lo, self.hi = name, lo, hi
-        stem = out / folder.chunk_stem(name, lo, hi)
-        self.metrics, self.traces = stem.with_suffix(".parquet"), stem.with_suffix(".nc")
+    """One chunk of realizations ``lo .. hi - 1`` of one experiment, and its files."""
 
-    def done(self) -> bool:
-        return self.metrics.exists()
+    def __init__(self, out: Path, study: Study, manifest: dict, name: str, lo: int, hi: int):
+        self.name, self.lo, self.hi = name, lo, hi
+        stem = folder.inside(out, folder.chunk_stem(name, lo, hi))
+        self.metrics, self.traces = stem.with_suffix(".parquet"), stem.with_suffix(".nc")
+        self.stamp = folder.stamp(study.digest, lo, hi, experiment=name, dt=manifest["dt"][name])
+        self.columns = [*study.experiment(name).metrics, "status"]
+        kept = min(hi, study.trace_realizations)
+        self.kept = list(range(lo, kept)) if study.traces and kept > lo else []
+        self.channels = study.traces
+
+    def problem(self) -> str | None:
+        """Why the chunk's files cannot be used: None when they can, "" when they are
+        not there yet, else what is wrong with them."""
+        if not self.metrics.exists():
+            return ""
+        try:
+            self.read()
+            if self.kept:
+                ds = folder.read_netcdf(self.traces, self.stamp, self.channels)
+                if ds.realization.values.tolist() != self.kept:
+                    raise FolderError(f"{self.traces}: damaged (other realizations).")
+        except FolderError as exc:
+            return str(exc)
+        return None
+
+    def read(self) -> pd.DataFrame:
+        """The chunk's metrics, checked (:class:`~tolstack.results.FolderError` if not
+        this chunk's)."""
+        table = folder.read_parquet(self.metrics, self.stamp, self.columns)
+        if table.index.tolist() != list(range(self.lo, self.hi)):
+            raise FolderError(f"{self.metrics}: damaged (other realizations).")
+        return table
 
     def write(self, metrics: pd.DataFrame, traces) -> None:
         if traces is not None:
-            atomic_write(self.traces, traces.to_netcdf)
-        atomic_write(self.metrics, metrics.to_parquet)
+            atomic_write(self.traces, lambda p: folder.write_netcdf(p, traces, self.stamp))
+        atomic_write(self.metrics, lambda p: folder.write_parquet(p, metrics, self.stamp))
 
 
 def run_study(study: Study, out, scheduler: str | None = None, progress: bool = True) -> dict:
@@ -111,33 +157,45 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     study : Study
     out : path-like
         Results folder; created if needed. A folder holding results of a different
-        study file is refused.
+        study file, or a damaged or edited manifest, is refused
+        (:class:`~tolstack.results.FolderError`), as is a folder another run holds.
     scheduler : None, "dask" or "tcp://HOST:PORT"
         None runs the chunks here; "dask" on a ``dask.distributed.LocalCluster``; an
-        address on that existing scheduler.
+        address on that existing scheduler, connected before anything is drawn.
     progress : bool
         Show a progress bar with realizations per second and the time left.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    manifest = _manifest(study, out)
-    if not (out / folder.STUDY).exists():
-        atomic_write(out / folder.STUDY, lambda p: p.write_bytes(study.path.read_bytes()))
-    samples_path = out / folder.SAMPLES
-    if not samples_path.exists():
-        atomic_write(samples_path, study.samples().to_parquet)
-    samples = pd.read_parquet(samples_path)
+    check_scheduler(scheduler)
+    _make_folder(out)
+    with folder_lock(out):
+        _remove_temporaries(out)
+        manifest = _manifest(study, out)
+        with _client(scheduler) as client:
+            return _run(study, out, manifest, client, scheduler, progress)
+
+
+def _run(study, out, manifest, client, scheduler, progress) -> dict:
+    if not (out / folder.MANIFEST).exists():
+        _write_manifest(out, manifest)  # first, before any sample
+    _copy_study(study, out)
+    samples = _samples(study, out, manifest)
     if "dt" not in manifest:
         manifest["dt"] = step_sizes(study, samples)
-    dts = manifest["dt"]
-    _write_manifest(out, manifest)
-
+        manifest["samples_sha256"] = folder.frame_digest(samples)
+        _write_manifest(out, manifest)
     chunks = [
-        _Chunk(out, spec.name, lo, min(lo + study.chunk, len(samples)))
+        _Chunk(out, study, manifest, spec.name, lo, min(lo + study.chunk, len(samples)))
         for spec in study.experiments
         for lo in range(0, len(samples), study.chunk)
     ]
-    pending = [c for c in chunks if not c.done()]
+    pending = []
+    for chunk in chunks:
+        problem = chunk.problem()
+        if problem:
+            _say(f"{problem} Computing the chunk again.")
+        if problem is not None:
+            pending.append(chunk)
     ran = sum(c.hi - c.lo for c in pending)
     total = len(samples) * len(study.experiments)
     started = time.perf_counter()
@@ -149,13 +207,12 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
         desc=study.name,
         smoothing=0.1,
     )
-    for chunk, (metrics, traces) in _execute(study, samples, dts, pending, scheduler):
+    for chunk, (metrics, traces) in _execute(study, samples, manifest["dt"], pending, client):
         chunk.write(metrics, traces)
         bar.update(chunk.hi - chunk.lo)
     bar.close()
     seconds = time.perf_counter() - started
-    _assemble(study, out, chunks)
-    results = pd.read_parquet(out / folder.RESULTS)
+    results = _assemble(study, out, chunks)
     failed = int((results["status"] != 0).sum())
     manifest["runs"].append(
         {
@@ -177,19 +234,108 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     return manifest
 
 
+def check_scheduler(scheduler) -> None:
+    """Refuse a ``scheduler`` that is not None, "dask" or ``tcp://HOST:PORT``."""
+    if scheduler is None or scheduler == "dask":
+        return
+    if not isinstance(scheduler, str) or not SCHEDULER.fullmatch(scheduler):
+        raise ValueError(
+            f"`scheduler` = {scheduler!r}: must be 'dask' (a local cluster) or the address "
+            "tcp://HOST:PORT of a running `dask scheduler`."
+        )
+
+
+@contextlib.contextmanager
+def _client(scheduler):
+    """A Dask client of ``scheduler`` (None: no client), connected before the samples."""
+    if scheduler is None:
+        yield None
+        return
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler == "dask":
+        cluster = LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        with cluster, Client(cluster) as client:
+            yield client
+        return
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(
+            f"`scheduler` = {scheduler!r}: cannot connect within {CONNECT_TIMEOUT} "
+            f"({type(exc).__name__}); is `dask scheduler` running there?"
+        ) from None
+    with client:
+        yield client
+
+
+def _make_folder(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise FolderError(f"{out}: a file, not a folder; choose another --out.")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FolderError(f"{out}: cannot create the folder ({exc.strerror}).") from None
+
+
+@contextlib.contextmanager
+def folder_lock(out):
+    """Hold the advisory lock of the results folder ``out`` (``fcntl.flock`` on its
+    ``.lock``); a folder another run holds is refused."""
+    path = Path(out) / folder.LOCK
+    try:
+        handle = open(path, "a+")  # noqa: SIM115 - held open for the lock's lifetime
+    except OSError as exc:
+        raise FolderError(
+            f"{out}: cannot write there ({exc.strerror}); choose another --out."
+        ) from None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise FolderError(
+                f"{out}: another `tolstack run` ({holder}) is writing to this folder; wait "
+                "for it to finish, or choose another --out."
+            ) from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} on {platform.node()}\n")
+        handle.flush()
+        try:
+            yield
+        finally:
+            handle.truncate(0)
+
+
+def _remove_temporaries(out: Path) -> None:
+    """Remove the temporary files a killed run left (the lock is held: none is live)."""
+    for place in (out, *sorted((out / folder.CHUNKS).glob("*"))):
+        if place.is_dir():
+            for path in place.iterdir():
+                if _TEMPORARY.fullmatch(path.name) and path.is_file():
+                    path.unlink()
+
+
 def _write_manifest(out: Path, manifest: dict) -> None:
+    manifest["checksum"] = folder.manifest_checksum(manifest)
     atomic_write(out / folder.MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=2)))
 
 
 def _manifest(study: Study, out: Path) -> dict:
+    """The folder's manifest, checked against ``study``; a new one if there is none."""
     path = out / folder.MANIFEST
     if path.exists():
-        manifest = json.loads(path.read_text())
+        manifest = folder.read_manifest(path)
         if manifest["digest"] != study.digest:
-            raise StudyError(
+            raise FolderError(
                 f"{out} holds results of a different study file (sha256 {manifest['digest'][:12]}"
                 f", this one {study.digest[:12]}); refusing to mix them: use another --out "
-                "or remove the folder."
+                "or remove the folder.",
+                foreign=True,
             )
         return manifest
     versions = {}
@@ -212,44 +358,88 @@ def _manifest(study: Study, out: Path) -> dict:
     }
 
 
-def _execute(study, samples, dts, pending, scheduler):
+def _copy_study(study: Study, out: Path) -> None:
+    """``study.toml``: the study file as run; a damaged or edited copy is replaced."""
+    path = out / folder.STUDY
+    if path.exists():
+        if hashlib.sha256(path.read_bytes()).hexdigest() == study.digest:
+            return
+        _say(f"{path}: not the study file being run (edited or damaged); writing it again.")
+    atomic_write(path, lambda p: p.write_bytes(study.path.read_bytes()))
+
+
+def _samples(study: Study, out: Path, manifest: dict) -> pd.DataFrame:
+    """Every realization's inputs: the folder's ``samples.parquet`` when it is this
+    study's, drawn (again) from the seed when it is missing or damaged; a foreign one
+    is refused."""
+    path = out / folder.SAMPLES
+    expect = folder.stamp(study.digest, 0, study.realizations)
+    known = manifest.get("samples_sha256")
+    if path.exists():
+        try:
+            samples = folder.read_parquet(path, expect)
+        except FolderError as exc:
+            if exc.foreign:
+                raise FolderError(
+                    f"{exc} Refusing to mix it with this study's results: remove the folder "
+                    "or choose another --out.",
+                    foreign=True,
+                ) from None
+            _say(f"{exc} Drawing the samples again from the seed.")
+        else:
+            if known is not None and folder.frame_digest(samples) != known:
+                raise FolderError(
+                    f"{path}: not the samples this folder's results were computed from (their "
+                    "sha256 differs from the manifest's); remove the folder or choose another "
+                    "--out.",
+                    foreign=True,
+                )
+            return samples
+    fresh = study.samples()
+    if known is not None and folder.frame_digest(fresh) != known:
+        raise FolderError(
+            f"{path}: the samples drawn again differ from those this folder's results were "
+            "computed from (other package versions?); remove the folder or choose another "
+            "--out.",
+            foreign=True,
+        )
+    atomic_write(path, lambda p: folder.write_parquet(p, fresh, expect))
+    return folder.read_parquet(path, expect)
+
+
+def _execute(study, samples, dts, pending, client):
     """Yield ``(chunk, result)`` as chunks finish, here or on Dask workers."""
-    if scheduler is None:
+    if client is None:
         for c in pending:
             yield c, compute_chunk(study, samples.iloc[c.lo : c.hi], c.name, dts[c.name])
         return
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
-    cluster = (
-        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-        if scheduler == "dask"
-        else None
-    )
-    try:
-        with Client(cluster if cluster is not None else scheduler) as client:
-            futures = {
-                client.submit(
-                    compute_chunk, study, samples.iloc[c.lo : c.hi], c.name, dts[c.name], pure=False
-                ): c
-                for c in pending
-            }
-            for future in as_completed(futures):
-                yield futures[future], future.result()
-    finally:
-        if cluster is not None:
-            cluster.close()
+    futures = {
+        client.submit(
+            compute_chunk, study, samples.iloc[c.lo : c.hi], c.name, dts[c.name], pure=False
+        ): c
+        for c in pending
+    }
+    for future in as_completed(futures):
+        yield futures[future], future.result()
 
 
-def _assemble(study: Study, out: Path, chunks) -> None:
+def _assemble(study: Study, out: Path, chunks) -> pd.DataFrame:
     """Join the chunk files into ``results.parquet`` and ``traces_<experiment>.nc``."""
+    whole = study.realizations
     frames = []
     for spec in study.experiments:
         mine = [c for c in chunks if c.name == spec.name]
-        table = pd.concat([pd.read_parquet(c.metrics) for c in mine])
+        table = pd.concat([c.read() for c in mine])
         frames.append(table.assign(experiment=spec.name).set_index("experiment", append=True))
-        kept = [c.traces for c in mine if c.traces.exists()]
+        kept = [folder.read_netcdf(c.traces, c.stamp) for c in mine if c.kept]
         if kept:
-            traces = xr.concat([xr.load_dataset(p) for p in kept], dim="realization")
-            atomic_write(out / folder.traces_file(spec.name), traces.to_netcdf)
+            traces = xr.concat(kept, dim="realization")
+            stamp = folder.stamp(study.digest, 0, whole, experiment=spec.name)
+            path = folder.inside(out, folder.traces_file(spec.name))
+            atomic_write(path, lambda p, t=traces, s=stamp: folder.write_netcdf(p, t, s))
     results = pd.concat(frames).reorder_levels(["experiment", "realization"]).sort_index()
-    atomic_write(out / folder.RESULTS, results.to_parquet)
+    stamp = folder.stamp(study.digest, 0, whole)
+    atomic_write(out / folder.RESULTS, lambda p: folder.write_parquet(p, results, stamp))
+    return results

@@ -17,6 +17,7 @@ from tolstack.gears import Chain
 from tolstack.results import CASE, gap_position_column, half_gap_column, parameter_column
 from tolstack.return_difference import evaluate_chain
 from tolstack.sampling import saltelli_sample, unit_sample
+from tolstack.simulate import METRICS
 from tolstack.tolerance import quantiles
 from tolstack.train import ELEMENTS, DriveTrain
 
@@ -31,6 +32,14 @@ class ExperimentSpec:
     type: str
     experiment: Experiment
     gap_position: object = "centred"
+
+    @property
+    def metrics(self) -> list[str]:
+        """What the experiment measures per realization: the kernel metrics and, where
+        it has a response channel, its response measures."""
+        experiment = self.experiment
+        responses = experiment.RESPONSES if experiment.response_channel is not None else {}
+        return [*METRICS, *responses]
 
     @property
     def sampled_gap_position(self) -> bool:
