@@ -65,7 +65,7 @@ output = "pulse.dte_peak2"
 max = 1e-3
 level = 95
 [[analyses.classes]]
-name = "as drawn"
+name = "as-drawn"
 cost = 1.0
 [[analyses.classes]]
 name = "fine"

@@ -31,7 +31,7 @@ output = "pulse.dte_peak2"
 max = 1e-3
 level = 95
 [[analyses.classes]]
-name = "as drawn"
+name = "as-drawn"
 cost = 1.0
 [[analyses.classes]]
 name = "fine"
@@ -77,7 +77,7 @@ def test_report_figures_and_links(tmp_path):
         image = np.asarray(Image.open(figure).convert("L"), dtype=float)
         assert image.shape[0] > 100 and image.shape[1] > 100
         assert image.std() > 5.0, figure.name  # not a blank canvas
-    assert "The cheapest class that meets every spec is 'as drawn'." in markdown
+    assert "The cheapest class that meets every spec is 'as-drawn'." in markdown
     for table in ("decision", "sobol_return_difference", "delta_outputs", "inputs"):
         for ext in ("csv", "md", "html"):
             assert (out / "tables" / f"{table}.{ext}").stat().st_size > 0

@@ -217,6 +217,12 @@ def _delta_and_pawn(plan, x, y, seed):
     return d, p
 
 
+def class_samples(chain: Chain, seed: int) -> pd.DataFrame:
+    """The Monte Carlo of a tolerance class's chain in :func:`decision_table`:
+    ``CLASS_SAMPLES`` Latin-hypercube samples."""
+    return chain.sample(n=CLASS_SAMPLES, seed=seed, method="lhs")
+
+
 def decision_table(results: Results, specs, classes, seed: int = 0, confidence: float = 0.95):
     """For each tolerance class and spec: predicted mean, p95 and p99.73, the fraction
     out of spec with its Wilson interval, and pass or fail; plus the cheapest class
@@ -241,7 +247,7 @@ def decision_table(results: Results, specs, classes, seed: int = 0, confidence: 
     tree = cKDTree(gaps / scale)
     rows = []
     for cls in classes:
-        mc = cls.chain.sample(n=CLASS_SAMPLES, seed=seed, method="lhs")
+        mc = class_samples(cls.chain, seed)
         class_gaps = cls.chain.half_gaps(mc)
         outside = ((class_gaps < gaps.min(axis=0)) | (class_gaps > gaps.max(axis=0))).any(axis=1)
         extrapolated = bool(outside.mean() > EXTRAPOLATION)

@@ -24,6 +24,13 @@ from tolstack.train import ELEMENTS, DriveTrain
 CASE_TOLERANCES = ("centre", "zero")
 
 
+def experiment_metrics(kind: type[Experiment]) -> list[str]:
+    """What an experiment of class ``kind`` measures per realization: the kernel metrics
+    and, where it has a response channel, its response measures."""
+    responses = kind.RESPONSES if kind.response_channel is not None else {}
+    return [*METRICS, *responses]
+
+
 @dataclass(frozen=True, eq=False)
 class ExperimentSpec:
     """An experiment of a study, with the initial position of the teeth in the gaps."""
@@ -35,11 +42,8 @@ class ExperimentSpec:
 
     @property
     def metrics(self) -> list[str]:
-        """What the experiment measures per realization: the kernel metrics and, where
-        it has a response channel, its response measures."""
-        experiment = self.experiment
-        responses = experiment.RESPONSES if experiment.response_channel is not None else {}
-        return [*METRICS, *responses]
+        """What the experiment measures per realization (:func:`experiment_metrics`)."""
+        return experiment_metrics(type(self.experiment))
 
     @property
     def sampled_gap_position(self) -> bool:

@@ -59,18 +59,23 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
+import math
+import os
 import re
 import tomllib
 from pathlib import Path
 
-from tolstack.analysis import ANALYSES_KEYS, Spec, ToleranceClass
+import numpy as np
+
+from tolstack.analysis import ANALYSES_KEYS, Spec, ToleranceClass, class_samples
 from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
-from tolstack.gears import Chain, Stage
+from tolstack.gears import SIGN_HINT, Chain, NegativeBacklash, Stage, least_backlash
 from tolstack.reference import reference_chain, reference_drive
 from tolstack.results import RETURN_DIFFERENCE
-from tolstack.sampling import METHODS
-from tolstack.simulate import CHANNELS, GAP_POSITIONS
-from tolstack.study import CASE_TOLERANCES, ExperimentSpec, Study
+from tolstack.sampling import EDGE, METHODS
+from tolstack.simulate import CHANNELS, GAP_POSITIONS, step_for
+from tolstack.study import CASE_TOLERANCES, ExperimentSpec, Study, experiment_metrics
 from tolstack.tolerance import Deviation
 from tolstack.train import ELEMENTS, DriveTrain
 
@@ -93,6 +98,13 @@ _TOP = (
     "analyses",
 )
 _DEVIATION_KEYS = ("upper", "lower", "limit", "distribution", "sigma_level", "mean_shift")
+NAME = re.compile(r"[A-Za-z0-9_-]+")  # experiment (they name files) and class names
+# an experiment's keys that must be > 0, and the fields of SpeedStartup by the key a
+# study gives them
+_POSITIVE = ("duration", "output_dt", "omega")
+_STUDY_KEYS = {"motor_speed": "omega", "load_torque_constant": "load_torque"}
+MAX_REALIZATION_STEPS = 1e15  # about a year at the benchmark's 30 M realization-steps/s
+_POSITIONS = ", ".join((*GAP_POSITIONS, "sampled"))
 
 
 class StudyError(ValueError):
@@ -100,9 +112,21 @@ class StudyError(ValueError):
 
 
 def load_study(path) -> Study:
-    """Read and validate a study file; raise :class:`StudyError` listing every mistake."""
+    """Read and validate a study file; raise :class:`StudyError` listing every mistake.
+
+    Everything is checked before anything runs: types, ranges, names, the train's rules
+    at the ends of each sampled band, the backlash the tolerances can give, the timing
+    of the experiments, the outputs and specs, and the size of the run.
+    """
     path = Path(path)
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except IsADirectoryError:
+        raise StudyError(f"{path}: a folder, not a study file.") from None
+    except FileNotFoundError:
+        raise StudyError(f"{path}: no such study file.") from None
+    except OSError as exc:
+        raise StudyError(f"{path}: cannot be read ({exc.strerror}).") from None
     errors = _Errors(path)
     try:
         doc = tomllib.loads(raw.decode())
@@ -111,36 +135,46 @@ def load_study(path) -> Study:
     for key in doc:
         if key not in _TOP:
             errors.add(key, doc[key], f"unknown key; known: {', '.join(_TOP)}")
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str) or not name.strip():
+        errors.add("name", name, "must be a non-empty string")
+    if not isinstance(doc.get("description", ""), str):
+        errors.add("description", doc["description"], "must be a string")
     train = _drive(doc.get("drive", {}), errors)
-    chain, parameters = _inputs(doc.get("inputs", {}), train, errors)
-    experiments = _experiments(doc.get("experiments", []), errors)
+    chain, parameters, written = _inputs(doc.get("inputs", {}), train, errors)
+    experiments, measures = _experiments(doc.get("experiments", []), errors)
     sampling = _sampling(doc.get("sampling", {}), errors)
     run = _table(doc.get("run", {}), "run", ("chunk",), errors)
     chunk = errors.integer("run.chunk", run.get("chunk", 32), 1)
     outputs = _table(doc.get("outputs", {}), "outputs", ("traces", "trace_realizations"), errors)
-    traces = tuple(outputs.get("traces", ()))
-    for i, name in enumerate(traces):
-        if name not in CHANNELS:
-            errors.add(f"outputs.traces[{i}]", name, f"must be a channel: {', '.join(CHANNELS)}")
+    traces = errors.listof("outputs.traces", outputs.get("traces", []), 'channels, e.g. ["theta5"]')
+    for i, channel in enumerate(traces):
+        if not isinstance(channel, str) or channel not in CHANNELS:
+            errors.add(f"outputs.traces[{i}]", channel, f"must be a channel: {', '.join(CHANNELS)}")
     trace_realizations = errors.integer(
         "outputs.trace_realizations", outputs.get("trace_realizations", 0), 0
     )
-    analyses = _analyses(doc.get("analyses", {}), chain, experiments, errors)
+    analyses, classes_written = _analyses(doc.get("analyses", {}), chain, written, measures, errors)
     errors.raise_any()
-    return Study(
+    study = Study(
         path=path,
         digest=hashlib.sha256(raw).hexdigest(),
-        name=str(doc.get("name", path.stem)),
+        name=name,
         chain=chain,
         train=train,
         parameters=parameters,
         experiments=tuple(experiments),
         chunk=chunk,
-        traces=traces,
+        traces=tuple(traces),
         trace_realizations=trace_realizations,
         analyses=analyses,
         **sampling,
     )
+    _check_size(study, errors)
+    errors.raise_any()
+    _check_sampled_backlash(study, written, classes_written, errors)
+    errors.raise_any()
+    return study
 
 
 class _Errors:
@@ -153,12 +187,17 @@ class _Errors:
     def add(self, key, value, rule):
         self.lines.append(f"{self.path}: `{key}` = {value!r}: {rule}")
 
-    def wrap(self, key, exc: ValueError):
+    def missing(self, key, rule):
+        self.lines.append(f"{self.path}: `{key}`: {rule}")
+
+    def wrap(self, key, exc: ValueError, rename=None):
         """A ValueError of a tolstack constructor (``"`field` = value: rule."``) with
-        the key path put in front of its field."""
+        the key path put in front of its field (renamed by ``rename`` to the key the
+        study file gives it)."""
         match = re.match(r"`(\w+)`(.*)", str(exc), re.S)
         if match:
-            self.lines.append(f"{self.path}: `{key}.{match[1]}`{match[2]}")
+            field = (rename or {}).get(match[1], match[1])
+            self.lines.append(f"{self.path}: `{key}.{field}`{match[2]}")
         else:
             self.lines.append(f"{self.path}: `{key}`: {exc}")
 
@@ -167,6 +206,45 @@ class _Errors:
             self.add(key, value, f"must be a whole number >= {minimum}")
             return minimum
         return value
+
+    def number(self, key, value, positive=False):
+        """``value`` as a float, or None after an error: a finite number (> 0 if
+        ``positive``)."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.add(key, value, "must be a number")
+        elif not math.isfinite(value):
+            self.add(key, value, "must be finite")
+        elif positive and value <= 0:
+            self.add(key, value, "must be > 0")
+        else:
+            return float(value)
+        return None
+
+    def numbers(self, key, value, count, rule):
+        """``value`` as a list of ``count`` finite numbers, or None after an error."""
+        if (
+            isinstance(value, list)
+            and len(value) == count
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            and all(math.isfinite(v) for v in value)
+        ):
+            return [float(v) for v in value]
+        self.add(key, value, rule)
+        return None
+
+    def listof(self, key, value, what) -> list:
+        """``value`` if it is a list, else one error (not one per character) and []."""
+        if isinstance(value, list):
+            return value
+        self.add(key, value, f"must be a list of {what}")
+        return []
+
+    def name(self, key, value, why="") -> bool:
+        """Whether ``value`` is an identifier (letters, digits, ``_`` and ``-``)."""
+        if isinstance(value, str) and NAME.fullmatch(value):
+            return True
+        self.add(key, value, f"must be a name of letters, digits, _ and -{why}")
+        return False
 
     def raise_any(self):
         if self.lines:
@@ -186,14 +264,34 @@ def _table(value, key, allowed, errors) -> dict:
     return {k: v for k, v in value.items() if k in allowed}
 
 
+def _fits(kind: str, value) -> str | None:
+    """The rule a ``drive.override`` value of a DriveTrain field annotated ``kind``
+    breaks, or None."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if kind.startswith("np.ndarray"):
+        ok = isinstance(value, list) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value
+        )
+        return None if ok else "must be a list of numbers, one per element"
+    if kind == "int":
+        return None if number and isinstance(value, int) else "must be a whole number"
+    if kind == "float":
+        return None if number else "must be a number"
+    return None if isinstance(value, str) else "must be a string"
+
+
 def _drive(table, errors) -> DriveTrain:
     table = _table(table, "drive", ("name", "override"), errors)
     name = table.get("name", "reference")
     if name != "reference":
         errors.add("drive.name", name, "must be 'reference' (tolstack.reference_drive())")
     train = reference_drive()
-    known = [f.name for f in dataclasses.fields(DriveTrain)]
-    for key, value in _table(table.get("override", {}), "drive.override", known, errors).items():
+    kinds = {f.name: f.type for f in dataclasses.fields(DriveTrain)}
+    for key, value in _table(table.get("override", {}), "drive.override", kinds, errors).items():
+        rule = _fits(kinds[key], value)
+        if rule:
+            errors.add(f"drive.override.{key}", value, rule)
+            continue
         try:
             train = train.replace(**{key: value})
         except (ValueError, TypeError) as exc:
@@ -201,64 +299,103 @@ def _drive(table, errors) -> DriveTrain:
     return train
 
 
+def _side(spec: dict, side: str) -> str:
+    """The key the study file gave a band's ``side`` ("upper" or "lower") with."""
+    return "limit" if "limit" in spec else side
+
+
 def _deviation(table, key, base: Deviation, errors) -> Deviation:
     table = _table(table, key, _DEVIATION_KEYS, errors)
+    rename = {}
     if "limit" in table:
         if "upper" in table or "lower" in table:
             errors.add(f"{key}.limit", table["limit"], "give either limit or upper/lower")
         limit = table.pop("limit")
-        if isinstance(limit, int | float) and not isinstance(limit, bool):
-            table["upper"], table["lower"] = limit, -limit
-        else:
+        if isinstance(limit, bool) or not isinstance(limit, int | float):
             errors.add(f"{key}.limit", limit, "must be a number")
+        elif not limit >= 0:
+            errors.add(f"{key}.limit", limit, "must be >= 0 (the band is ±limit µm)")
+        else:
+            table["upper"], table["lower"] = limit, -limit
+            rename = {"upper": "limit", "lower": "limit"}
     for k in ("upper", "lower", "sigma_level", "mean_shift"):
         if k in table and (isinstance(table[k], bool) or not isinstance(table[k], int | float)):
             errors.add(f"{key}.{k}", table.pop(k), "must be a number")
+    if "distribution" in table and not isinstance(table["distribution"], str):
+        errors.add(f"{key}.distribution", table.pop("distribution"), "must be a string")
     try:
         return dataclasses.replace(base, **table)
     except ValueError as exc:
-        errors.wrap(key, exc)
+        errors.wrap(key, exc, rename)
         return base
 
 
-def _with_tolerances(chain: Chain, table: dict, key: str, errors) -> Chain:
+def _with_tolerances(chain: Chain, table: dict, key: str, errors, inherited=None):
     """``chain`` with the deviations of ``table``'s ``thickness.gearK`` and
     ``centre_distance.stageK`` tables put over its own (missing keys keep the chain's
-    values); mistakes go to ``errors`` under ``key``."""
-    stages = [
-        dict(thickness=list(s.thickness), centre_distance=s.centre_distance) for s in chain.stages
-    ]
+    values); mistakes go to ``errors`` under ``key``.
+
+    Returns the chain and, per stage (0-based) and deviation (0, 1: the gears' thickness,
+    2: the centre distance), the ``(key path, table, deviation)`` the file gave it with
+    (here, or in ``inherited`` where ``table`` keeps the chain's), to name in messages.
+    """
+    stages = [[*s.thickness, s.centre_distance] for s in chain.stages]
+    written = {k: dict((inherited or {}).get(k, {})) for k in range(len(stages))}
+
+    def put(k, slot, where, spec):
+        stages[k][slot] = _deviation(spec, where, stages[k][slot], errors)
+        written[k][slot] = (where, spec, stages[k][slot])
+
     for gear, spec in _table(
         table.get("thickness", {}), f"{key}.thickness", _GEARS, errors
     ).items():
         g = _GEARS.index(gear)
-        thickness = stages[g // 2]["thickness"]
-        thickness[g % 2] = _deviation(spec, f"{key}.thickness.{gear}", thickness[g % 2], errors)
+        put(g // 2, g % 2, f"{key}.thickness.{gear}", spec)
     for name, spec in _table(
         table.get("centre_distance", {}), f"{key}.centre_distance", _STAGES, errors
     ).items():
-        stage = stages[_STAGES.index(name)]
-        stage["centre_distance"] = _deviation(
-            spec, f"{key}.centre_distance.{name}", stage["centre_distance"], errors
-        )
-    return Chain(
-        [
+        put(_STAGES.index(name), 2, f"{key}.centre_distance.{name}", spec)
+    result = []
+    for k, (s, (t1, t2, centre)) in enumerate(zip(chain.stages, stages, strict=True)):
+        least = least_backlash(s.pressure_angle, (t1, t2), centre)
+        if least < 0:
+            lows = ", ".join(f"{d.lower:g}" for d in (t1, t2, centre))
+            where, value = _stage_key(written[k], key)
+            errors.add(
+                where,
+                value,
+                f"stage {k + 1}'s lower limits ({lows} µm) give a backlash of {least:.3g} µm "
+                f"< 0: the teeth would interfere. {SIGN_HINT} In a study file write the "
+                "standards' upper = -20, lower = -45 as upper = 45, lower = 20.",
+            )
+            result.append(s)
+            continue
+        result.append(
             Stage(
                 module=s.module,
                 teeth=s.teeth,
                 pressure_angle=s.pressure_angle,
-                thickness=tuple(new["thickness"]),
-                centre_distance=new["centre_distance"],
+                thickness=(t1, t2),
+                centre_distance=centre,
             )
-            for s, new in zip(chain.stages, stages, strict=True)
-        ]
-    )
+        )
+    return Chain(result), written
+
+
+def _stage_key(written: dict, default: str):
+    """The key path and value of a stage's deviation with the lowest lower limit, of
+    those the study file gave (``default`` when it gave none)."""
+    if not written:
+        return default, None
+    where, spec, _ = min(written.values(), key=lambda w: w[2].lower)
+    side = _side(spec, "lower")
+    return f"{where}.{side}", spec.get(side)
 
 
 def _inputs(table, train, errors):
     table = _table(table, "inputs", ("thickness", "centre_distance", *ELEMENTS), errors)
-    chain = _with_tolerances(reference_chain(), table, "inputs", errors)
-    parameters = {}
+    chain, written = _with_tolerances(reference_chain(), table, "inputs", errors)
+    parameters, keys = {}, {}
     for name in ELEMENTS:
         for element, spec in _table(
             table.get(name, {}), f"inputs.{name}", ELEMENTS[name], errors
@@ -266,18 +403,170 @@ def _inputs(table, train, errors):
             key = f"inputs.{name}.{element}"
             if getattr(train, name).ndim != 1:
                 errors.add(key, element, "the drive's value must be one row")
+                continue
+            mistakes = len(errors.lines)
             deviation = _deviation(spec, key, Deviation(0.0, 0.0), errors)
+            index = (name, ELEMENTS[name].index(element))
             if deviation.lower <= -100.0:
-                errors.add(f"{key}.lower", deviation.lower, "must be > -100 (% of nominal)")
-            parameters[(name, ELEMENTS[name].index(element))] = deviation
-    return chain, parameters
+                side = _side(spec, "lower")
+                errors.add(f"{key}.{side}", spec.get(side), "must be > -100 (% of nominal)")
+            elif len(errors.lines) == mistakes:
+                keys[index] = (key, spec)
+            parameters[index] = deviation
+    _check_ranges(train, parameters, keys, errors)
+    return chain, parameters, written
 
 
-def _experiments(items, errors) -> list[ExperimentSpec]:
+def _break(train: DriveTrain, percents: dict) -> str | None:
+    """The rule ``train`` breaks with the parameters ``(field, index)`` of ``percents``
+    changed by that many % of nominal, or None."""
+    changes = {}
+    for (name, index), percent in percents.items():
+        value = changes.setdefault(name, np.array(getattr(train, name), dtype=float))
+        value[index] *= 1.0 + percent / 100.0
+    try:
+        train.replace(**changes)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def _check_ranges(train, parameters, keys, errors) -> None:
+    """Each sampled physical parameter against the train's rules at both ends of its
+    band (for an unbounded normal law, at the quantiles the plan can reach:
+    :data:`tolstack.sampling.EDGE`), and each stage's single and double contact
+    stiffness together at their opposite ends."""
+    ends = {i: parameters[i].quantile(np.array([EDGE, 1.0 - EDGE])) for i in keys}
+
+    def report(index, side, problem, given=""):
+        key, spec = keys[index]
+        d = parameters[index]
+        at = ends[index][int(side == "upper")]
+        where = f"at {at:+.4g} %"
+        if d.distribution == "normal" and d.band:
+            where = (
+                f"the normal law reaches {at:+.4g} % at the plan's extreme quantile "
+                "(tolstack.sampling.EDGE; distribution = 'truncated_normal' stays in the band)"
+            )
+        key_side = _side(spec, side)
+        errors.add(f"{key}.{key_side}", spec.get(key_side), f"{where}{given}: {problem}")
+
+    for index in keys:
+        for side in ("lower", "upper"):
+            at = ends[index][int(side == "upper")]
+            problem = _break(train, {index: at})
+            if problem:
+                report(index, side, problem)
+    for s in range(len(ELEMENTS["mesh_stiffness_single"])):
+        single, double = ("mesh_stiffness_single", s), ("mesh_stiffness_double", s)
+        if single in ends and double in ends:
+            problem = _break(train, {single: ends[single][1], double: ends[double][0]})
+            if problem:
+                given = f", with `{keys[single][0]}` at {ends[single][1]:+.4g} %"
+                report(double, "lower", problem, given)
+
+
+def _gap_position(key, value, errors):
+    if isinstance(value, str) and value in (*GAP_POSITIONS, "sampled"):
+        return value
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if number and math.isfinite(value) and -1.0 <= value <= 1.0:
+        return float(value)
+    errors.add(key, value, f"must be one of {_POSITIONS}, or a number in [-1, 1]")
+    return "centred"
+
+
+def _experiment_value(key, field, annotation, value, errors):
+    """A study file's ``value`` of an experiment's ``field`` (annotated ``annotation``)
+    as the constructor takes it, or None after an error under ``key``."""
+    if annotation == "tuple[float, float]":
+        pair = errors.numbers(key, value, 2, "must be [start, end] in s")
+        if pair is None:
+            return None
+        if not pair[1] > pair[0]:
+            errors.add(key, value, "must be [start, end] with end > start (s)")
+            return None
+        return tuple(pair)
+    if annotation == "tuple[Step, ...]":
+        steps = []
+        for j, step in enumerate(errors.listof(key, value, "steps [t0, h0, t1, h1]")):
+            four = errors.numbers(
+                f"{key}[{j}]", step, 4, "must be [t0, h0, t1, h1] (s, N m, s, N m)"
+            )
+            if four is None:
+                return None
+            try:
+                steps.append(Step(*four))
+            except ValueError as exc:
+                errors.wrap(f"{key}[{j}]", exc)
+                return None
+        return tuple(steps) if isinstance(value, list) else None
+    if annotation == "str":
+        if isinstance(value, str):
+            return value
+        errors.add(key, value, "must be a string")
+        return None
+    return errors.number(key, value, positive=field in _POSITIVE)
+
+
+def _experiment(key, kind, item, errors) -> Experiment | None:
+    """The experiment of type ``kind`` that the table ``item`` describes, or None."""
+    fields = inspect.signature(EXPERIMENT_TYPES[kind]).parameters
+    values, ok = {}, True
+    for k, value in item.items():
+        if k not in fields:
+            known = ", ".join(("name", "type", "gap_position", *fields))
+            errors.add(f"{key}.{k}", value, f"unknown key for type {kind!r}; known: {known}")
+            ok = False
+            continue
+        values[k] = _experiment_value(f"{key}.{k}", k, fields[k].annotation, value, errors)
+        ok = ok and values[k] is not None
+    for k, field in fields.items():
+        if field.default is inspect.Parameter.empty and k not in item:
+            errors.missing(f"{key}.{k}", f"missing: type {kind!r} needs it")
+            ok = False
+    if not ok:
+        return None
+    try:
+        experiment = EXPERIMENT_TYPES[kind](**values)
+    except ValueError as exc:
+        errors.wrap(key, exc, _STUDY_KEYS)
+        return None
+    mistakes = len(errors.lines)
+    duration = experiment.duration
+    if kind == "torque_pulse":
+        on = values.get("on", fields["on"].default)
+        off = values.get("off", fields["off"].default)
+        if on[0] < 0:
+            errors.add(f"{key}.on", list(on), "must start at t >= 0 s")
+        elif off[0] < on[1]:
+            errors.add(
+                f"{key}.off", list(off), f"the release must start after the on-ramp {list(on)} s"
+            )
+        elif off[1] >= duration:
+            errors.add(
+                f"{key}.off",
+                list(off),
+                f"the release must end inside the run (duration = {duration:g} s)",
+            )
+    for name in ("motor_torque_steps", "load_torque_steps"):
+        for j, step in enumerate(values.get(name, ())):
+            if step.t0 >= duration:
+                errors.add(
+                    f"{key}.{name}[{j}]",
+                    [step.t0, step.h0, step.t1, step.h1],
+                    f"starts after the end of the run (duration = {duration:g} s)",
+                )
+    return experiment if len(errors.lines) == mistakes else None
+
+
+def _experiments(items, errors):
+    """The experiments, and what each one the file names measures (None where its type
+    is unknown), valid or not, so that the outputs are not blamed for its mistakes."""
+    specs, names, measures = [], set(), {}
     if not isinstance(items, list) or not items:
         errors.add("experiments", items, "must be a non-empty array of tables [[experiments]]")
-        return []
-    specs, names = [], set()
+        return specs, measures
     for i, item in enumerate(items):
         key = f"experiments[{i}]"
         if not isinstance(item, dict):
@@ -285,40 +574,20 @@ def _experiments(items, errors) -> list[ExperimentSpec]:
             continue
         item = dict(item)
         name = item.pop("name", f"experiment{i + 1}")
-        if name in names:
+        if errors.name(f"{key}.name", name, " (it names files)") and name in names:
             errors.add(f"{key}.name", name, "must be unique")
-        names.add(name)
+        names.add(str(name))
         kind = item.pop("type", "custom")
-        position = item.pop("gap_position", "centred")
-        if isinstance(position, str) and position not in (*GAP_POSITIONS, "sampled"):
-            errors.add(
-                f"{key}.gap_position",
-                position,
-                f"must be one of {', '.join(GAP_POSITIONS)}, sampled, or a number in [-1, 1]",
-            )
-        if kind not in EXPERIMENT_TYPES:
+        position = _gap_position(f"{key}.gap_position", item.pop("gap_position", "centred"), errors)
+        if not isinstance(kind, str) or kind not in EXPERIMENT_TYPES:
             errors.add(f"{key}.type", kind, f"must be one of {', '.join(EXPERIMENT_TYPES)}")
+            measures[str(name)] = None
             continue
-        for steps in ("motor_torque_steps", "load_torque_steps"):
-            if steps in item:
-                try:
-                    item[steps] = tuple(Step(*s) for s in item[steps])
-                except (TypeError, ValueError) as exc:
-                    errors.wrap(f"{key}.{steps}", exc)
-                    item.pop(steps)
-        for pair in ("on", "off"):
-            if pair in item:
-                item[pair] = tuple(item[pair])
-        try:
-            experiment = EXPERIMENT_TYPES[kind](**item)
-        except TypeError as exc:
-            errors.add(key, item, f"unknown or missing key for type {kind!r} ({exc})")
-            continue
-        except ValueError as exc:
-            errors.wrap(key, exc)
-            continue
-        specs.append(ExperimentSpec(name, kind, experiment, position))
-    return specs
+        measures[str(name)] = experiment_metrics(EXPERIMENT_TYPES[kind])
+        experiment = _experiment(key, kind, item, errors)
+        if experiment is not None:
+            specs.append(ExperimentSpec(name, kind, experiment, position))
+    return specs, measures
 
 
 def _sampling(table, errors) -> dict:
@@ -328,24 +597,25 @@ def _sampling(table, errors) -> dict:
     if method not in plans:
         errors.add("sampling.method", method, f"must be one of {', '.join(plans)}")
     seed = errors.integer("sampling.seed", table.get("seed", 0), 0)
-    cases = []
-    items = table.get("cases", [])
+    cases, names = [], set()
+    items = errors.listof("sampling.cases", table.get("cases", []), "tables [[sampling.cases]]")
     if method == "cases" and not items:
         errors.add("sampling.cases", items, "method 'cases' needs [[sampling.cases]] tables")
     for i, case in enumerate(items):
         case = _table(case, f"sampling.cases[{i}]", ("name", "tolerances"), errors)
+        name = case.get("name", f"case{i + 1}")
+        if not isinstance(name, str) or not name.strip():
+            errors.add(f"sampling.cases[{i}].name", name, "must be a non-empty string")
+        elif name in names:
+            errors.add(f"sampling.cases[{i}].name", name, "must be unique")
+        names.add(str(name))
         if case.get("tolerances", "centre") not in CASE_TOLERANCES:
             errors.add(
                 f"sampling.cases[{i}].tolerances",
                 case.get("tolerances"),
                 f"must be one of {', '.join(CASE_TOLERANCES)}",
             )
-        cases.append(
-            {
-                "name": str(case.get("name", f"case{i + 1}")),
-                "tolerances": case.get("tolerances", "centre"),
-            }
-        )
+        cases.append({"name": str(name), "tolerances": case.get("tolerances", "centre")})
     n = 0 if method == "cases" else errors.integer("sampling.n", table.get("n", 256), 2)
     if method == "saltelli" and n & (n - 1):
         errors.add(
@@ -354,11 +624,16 @@ def _sampling(table, errors) -> dict:
             "must be a power of two for method 'saltelli' "
             "(the base sample; the study runs n (d + 2) realizations)",
         )
+    if method == "sobol" and n & (n - 1):
+        errors.add(
+            "sampling.n", n, "must be a power of two for method 'sobol' (balanced only there)"
+        )
     return {"method": method, "n": n, "seed": seed, "cases": tuple(cases)}
 
 
-def _analyses(table, chain, experiments, errors) -> dict:
-    """Validate ``[analyses]``; mistakes go to ``errors`` with their key paths."""
+def _analyses(table, chain, written, metrics, errors):
+    """Validate ``[analyses]``; mistakes go to ``errors`` with their key paths. Returns
+    the analyses and, per class, the deviations it gave (see :func:`_with_tolerances`)."""
     table = _table(table, "analyses", ANALYSES_KEYS, errors)
     seed = errors.integer("analyses.seed", table.get("seed", 0), 0)
     n = errors.integer("analyses.sobol_samples", table.get("sobol_samples", 1024), 2)
@@ -367,17 +642,27 @@ def _analyses(table, chain, experiments, errors) -> dict:
     second = table.get("second_order", False)
     if not isinstance(second, bool):
         errors.add("analyses.second_order", second, "must be true or false")
-    outputs = table.get("outputs")
-    names = {s.name for s in experiments}
 
     def check_output(key, output):
-        if output != RETURN_DIFFERENCE and str(output).split(".")[0] not in names:
-            errors.add(key, output, f"must be '{RETURN_DIFFERENCE}' or '<experiment>.<metric>'")
+        if output == RETURN_DIFFERENCE:
+            return
+        experiment, _, metric = str(output).partition(".")
+        if not isinstance(output, str) or experiment not in metrics:
+            known = ", ".join(metrics) or "none"
+            errors.add(
+                key,
+                output,
+                f"must be '{RETURN_DIFFERENCE}' or '<experiment>.<metric>' (experiments: {known})",
+            )
+        elif metrics[experiment] is not None and metric not in metrics[experiment]:
+            known = ", ".join(metrics[experiment])
+            errors.add(key, output, f"unknown metric of {experiment!r}; known: {known}")
 
-    for i, output in enumerate(outputs or ()):
+    outputs = errors.listof("analyses.outputs", table.get("outputs", []), "output names")
+    for i, output in enumerate(outputs):
         check_output(f"analyses.outputs[{i}]", output)
     specs = []
-    for i, item in enumerate(table.get("specs", [])):
+    for i, item in enumerate(errors.listof("analyses.specs", table.get("specs", []), "tables")):
         key = f"analyses.specs[{i}]"
         item = _table(item, key, ("output", "max", "min", "level"), errors)
         output = item.get("output")
@@ -386,32 +671,131 @@ def _analyses(table, chain, experiments, errors) -> dict:
             errors.add(key, item, "give exactly one of max and min")
             continue
         level = item.get("level", 99.73)
-        if not isinstance(level, int | float) or not 0 < level < 100:
+        if isinstance(level, bool) or not isinstance(level, int | float) or not 0 < level < 100:
             errors.add(f"{key}.level", level, "must be a percentage in (0, 100)")
-        limit = item.get("max", item.get("min"))
-        if isinstance(limit, bool) or not isinstance(limit, int | float):
-            errors.add(key, limit, "max/min must be a number")
+        side = "max" if "max" in item else "min"
+        limit = errors.number(f"{key}.{side}", item[side])
+        if limit is None:
             continue
-        specs.append(Spec(str(output), float(limit), "max" in item, float(level)))
-    classes = []
-    for i, item in enumerate(table.get("classes", [])):
+        specs.append(Spec(str(output), limit, side == "max", float(level)))
+    classes, classes_written, names = [], [], set()
+    for i, item in enumerate(errors.listof("analyses.classes", table.get("classes", []), "tables")):
         key = f"analyses.classes[{i}]"
         item = _table(item, key, ("name", "cost", "thickness", "centre_distance"), errors)
+        name = item.get("name", f"class{i + 1}")
+        if errors.name(f"{key}.name", name) and name in names:
+            errors.add(f"{key}.name", name, "must be unique")
+        names.add(str(name))
         cost = item.get("cost", 1.0)
-        if isinstance(cost, bool) or not isinstance(cost, int | float) or cost < 0:
+        if errors.number(f"{key}.cost", cost) is not None and cost < 0:
             errors.add(f"{key}.cost", cost, "must be a number >= 0")
-        classes.append(
-            ToleranceClass(
-                str(item.get("name", f"class{i + 1}")),
-                float(cost),
-                _with_tolerances(chain, item, key, errors),
-            )
-        )
-    return {
+        class_chain, given = _with_tolerances(chain, item, key, errors, written)
+        classes.append(ToleranceClass(str(name), float(cost) if _real(cost) else 1.0, class_chain))
+        classes_written.append(given)
+    analyses = {
         "seed": seed,
         "sobol_samples": n,
         "second_order": bool(second),
-        "outputs": list(outputs) if outputs else None,
+        "outputs": list(outputs) or None,
         "specs": specs,
         "classes": classes,
     }
+    return analyses, classes_written
+
+
+def _real(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return ""
+
+
+def memory_bytes() -> int:
+    """This machine's physical memory [bytes]."""
+    return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def _check_size(study: Study, errors) -> None:
+    """Refuse a run that cannot fit: samples or one chunk's traces beyond this machine's
+    memory, the kept traces beyond it, or more than ``MAX_REALIZATION_STEPS``."""
+    memory = memory_bytes()
+    realizations = study.realizations
+    columns = 2 * study.dimensions + 6 * study.stages + 2
+    if realizations * columns * 8 > memory:
+        errors.add(
+            "sampling.n",
+            study.n,
+            f"{realizations:.3g} realizations need about {_bytes(realizations * columns * 8)} "
+            f"for their samples alone, more than this machine's {_bytes(memory)}: lower it",
+        )
+        return
+    work, blame = 0, ("sampling.n", study.n, 0)
+    for i, spec in enumerate(study.experiments):
+        experiment, key = spec.experiment, f"experiments[{i}]"
+        points = experiment.output_points + 1
+        steps = experiment.output_points * round(
+            experiment.output_dt / step_for(study.train, experiment)
+        )
+        channels = set(study.traces if study.trace_realizations else ())
+        channels |= {experiment.response_channel} - {None}
+        chunk = min(study.chunk, realizations) * len(channels) * points * 8
+        kept = min(study.trace_realizations, realizations) * len(study.traces) * points * 8
+        if chunk > memory:
+            errors.add(
+                f"{key}.duration",
+                experiment.duration,
+                f"one chunk's traces ({len(channels)} channels x {points:.3g} points x "
+                f"{min(study.chunk, realizations)} realizations) need about {_bytes(chunk)}, "
+                f"more than this machine's {_bytes(memory)}: shorten duration, raise "
+                "output_dt or lower run.chunk",
+            )
+        elif kept > memory:
+            errors.add(
+                "outputs.trace_realizations",
+                study.trace_realizations,
+                f"the kept traces of {spec.name!r} need about {_bytes(kept)}, more than this "
+                f"machine's {_bytes(memory)}: keep fewer, or fewer outputs.traces",
+            )
+        work += realizations * steps
+        if steps > realizations and steps > blame[2]:
+            blame = (f"{key}.duration", experiment.duration, steps)
+    if work > MAX_REALIZATION_STEPS and not errors.lines:
+        errors.add(
+            blame[0],
+            blame[1],
+            f"the run needs {work:.3g} realization-steps ({realizations:.3g} realizations, "
+            f"RK4 steps of the experiments), more than {MAX_REALIZATION_STEPS:.0e} (about a "
+            "year at 30 M realization-steps/s): lower sampling.n or shorten the durations",
+        )
+
+
+def _check_sampled_backlash(study: Study, written, classes_written, errors) -> None:
+    """Draw the study's samples and each class's Monte Carlo and refuse a negative
+    backlash (normal tails reaching below zero), naming the stage's tolerance keys."""
+
+    def report(exc: NegativeBacklash, given, default, what):
+        where, value = _stage_key(given[exc.stage - 1], default)
+        errors.add(
+            where,
+            value,
+            f"{what} reaches a backlash of {exc.value:.3g} µm on stage {exc.stage} (sample "
+            f"{exc.sample}): the tails of its normal laws pass zero backlash (the teeth would "
+            "interfere); use distribution = 'truncated_normal', or a band further from zero",
+        )
+
+    try:
+        study.samples()
+    except NegativeBacklash as exc:
+        report(exc, written, "inputs", "the study's sample")
+        return  # the classes inherit the study's deviations: fix these first
+    seed = study.analyses.get("seed", 0)
+    for i, cls in enumerate(study.analyses.get("classes", [])):
+        try:
+            cls.chain.half_gaps(class_samples(cls.chain, seed))
+        except NegativeBacklash as exc:
+            report(exc, classes_written[i], f"analyses.classes[{i}]", f"class {cls.name!r}")

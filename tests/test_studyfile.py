@@ -1,0 +1,592 @@
+"""Bad study files: each is refused at load time, before anything is written, with a
+message that names the key path the user wrote."""
+
+import pytest
+
+from tolstack import studyfile
+from tolstack.studyfile import StudyError, load_study
+
+BASE = """
+name = "bad"
+[drive.override]
+coulomb_friction = [0, 0, 0, 0, 0, 0.005]
+[inputs.thickness.gear4]
+upper = 60
+lower = 25
+distribution = "uniform"
+[inputs.centre_distance.stage2]
+limit = 12
+[inputs.mesh_stiffness_double.stage2]
+upper = 10
+lower = -10
+distribution = "uniform"
+[[experiments]]
+name = "pulse"
+type = "torque_pulse"
+duration = 0.02
+output_dt = 1e-4
+off = [0.01, 0.011]
+gap_position = "drive"
+[[experiments]]
+name = "startup"
+type = "speed_startup"
+omega = 10.0
+duration = 0.01
+output_dt = 1e-4
+[sampling]
+method = "lhs"
+n = 12
+seed = 3
+[run]
+chunk = 5
+[outputs]
+traces = ["theta5", "delta2"]
+trace_realizations = 3
+[analyses]
+outputs = ["return_difference_arcmin", "pulse.dte_peak2"]
+[[analyses.specs]]
+output = "return_difference_arcmin"
+max = 6.0
+[[analyses.classes]]
+name = "fine"
+cost = 2.0
+[analyses.classes.thickness.gear4]
+upper = 45
+lower = 25
+"""
+PULSE = 'name = "pulse"\ntype = "torque_pulse"\n'
+STARTUP = 'type = "speed_startup"\n'
+GEAR4 = "[inputs.thickness.gear4]\nupper = 60\nlower = 25\n"
+CENTRE = "[inputs.centre_distance.stage2]\nlimit = 12\n"
+STIFFNESS = "[inputs.mesh_stiffness_double.stage2]\nupper = 10\nlower = -10\n"
+CUSTOM = '\n[[experiments]]\nname = "custom"\ntype = "custom"\nduration = 0.02\noutput_dt = 1e-4\n'
+CLASS = 'name = "fine"\ncost = 2.0\n'
+CLASS_GEAR4 = "[analyses.classes.thickness.gear4]\nupper = 45\nlower = 25\n"
+SAMPLING = 'method = "lhs"\nn = 12\n'
+# a stage whose lower limits sum to zero, with a wide normal law on gear 3: its
+# sampled backlash goes below zero although no band does
+TAILS = (
+    "upper = 10\nlower = -25\nsigma_level = 0.5\n[{where}.thickness.gear4]\nupper = 25\n"
+    "lower = 25\n[{where}.centre_distance.stage2]\nlimit = 0\n"
+)
+
+# (id, edit, key paths the message names): an edit is {old: new} replacements of the
+# base, or a string put in front of it (top-level keys) or after it ("+...": tables)
+CASES = [
+    ("unknown top-level key", 'colour = "red"\n', "colour"),
+    ("name not a string", "", "name", {'name = "bad"': "name = 5"}),
+    ("name empty", "", "name", {'name = "bad"': 'name = ""'}),
+    ("description a table", "description = {text = 'x'}\n", "description"),
+    (
+        "drive name",
+        "",
+        "drive.name",
+        {"[drive.override]": '[drive]\nname = "mine"\n[drive.override]'},
+    ),
+    (
+        "override unknown field",
+        "",
+        "drive.override.flux",
+        {"[drive.override]\n": "[drive.override]\nflux = 1\n"},
+    ),
+    (
+        "override integer given as float",
+        "",
+        "drive.override.fourier_harmonics",
+        {"[drive.override]\n": "[drive.override]\nfourier_harmonics = 2.0\n"},
+    ),
+    (
+        "override integer below one",
+        "",
+        "drive.override.fourier_harmonics",
+        {"[drive.override]\n": "[drive.override]\nfourier_harmonics = 0\n"},
+    ),
+    (
+        "override unknown model",
+        "",
+        "drive.override.mesh_stiffness_model",
+        {"[drive.override]\n": '[drive.override]\nmesh_stiffness_model = "sawtooth"\n'},
+    ),
+    (
+        "override model not a string",
+        "",
+        "drive.override.backlash_model",
+        {"[drive.override]\n": "[drive.override]\nbacklash_model = 3\n"},
+    ),
+    (
+        "override array as string",
+        "",
+        "drive.override.coulomb_friction",
+        {"[0, 0, 0, 0, 0, 0.005]": '"0.005"'},
+    ),
+    (
+        "override array negative",
+        "",
+        "drive.override.coulomb_friction",
+        {"[0, 0, 0, 0, 0, 0.005]": "[0, 0, 0, 0, 0, -1]"},
+    ),
+    (
+        "override array too short",
+        "",
+        "drive.override.coulomb_friction",
+        {"[0, 0, 0, 0, 0, 0.005]": "[0, 0]"},
+    ),
+    (
+        "override fractional pinion teeth",
+        "",
+        "drive.override.pinion_teeth",
+        {"[drive.override]\n": "[drive.override]\npinion_teeth = [18.5, 18]\n"},
+    ),
+    (
+        "override contact ratio below one",
+        "",
+        "drive.override.contact_ratio",
+        {"[drive.override]\n": "[drive.override]\ncontact_ratio = [0.9, 1.7]\n"},
+    ),
+    (
+        "override float as bool",
+        "",
+        "drive.override.friction_smoothing_speed",
+        {"[drive.override]\n": "[drive.override]\nfriction_smoothing_speed = true\n"},
+    ),
+    (
+        "unknown gear",
+        "",
+        "inputs.thickness.gear7",
+        {"[inputs.thickness.gear4]": "[inputs.thickness.gear7]"},
+    ),
+    ("unknown input", "+\n[inputs.colour]\nupper = 1\n", "inputs.colour"),
+    (
+        "upper below lower",
+        "",
+        "inputs.thickness.gear4.upper",
+        {GEAR4: "[inputs.thickness.gear4]\nupper = 20\nlower = 25\n"},
+    ),
+    (
+        "upper as string",
+        "",
+        "inputs.thickness.gear4.upper",
+        {GEAR4: '[inputs.thickness.gear4]\nupper = "60"\nlower = 25\n'},
+    ),
+    (
+        "unknown distribution",
+        "",
+        "inputs.thickness.gear4.distribution",
+        {'distribution = "uniform"\n[inputs.centre': 'distribution = "lognormal"\n[inputs.centre'},
+    ),
+    (
+        "infinite band",
+        "",
+        "inputs.thickness.gear4.upper",
+        {GEAR4: "[inputs.thickness.gear4]\nupper = 1e308\nlower = -1e308\n"},
+    ),
+    (
+        "negative limit",
+        "",
+        "inputs.centre_distance.stage2.limit",
+        {CENTRE: "[inputs.centre_distance.stage2]\nlimit = -12\n"},
+    ),
+    (
+        "limit as string",
+        "",
+        "inputs.centre_distance.stage2.limit",
+        {CENTRE: '[inputs.centre_distance.stage2]\nlimit = "wide"\n'},
+    ),
+    (
+        "limit and upper",
+        "",
+        "inputs.centre_distance.stage2.limit",
+        {CENTRE: "[inputs.centre_distance.stage2]\nlimit = 12\nupper = 3\n"},
+    ),
+    (
+        "standards' negative sign",
+        "",
+        "inputs.thickness.gear4.lower",
+        {GEAR4: "[inputs.thickness.gear4]\nupper = -25\nlower = -60\n"},
+    ),
+    (
+        "normal tails below zero backlash",
+        "",
+        "inputs.thickness.gear3.lower",
+        {GEAR4: "[inputs.thickness.gear3]\n" + TAILS.format(where="inputs"), CENTRE: ""},
+    ),
+    (
+        "mean shift outside the band",
+        "",
+        "inputs.mesh_stiffness_double.stage2.mean_shift",
+        {
+            STIFFNESS + 'distribution = "uniform"\n': STIFFNESS
+            + 'distribution = "triangular"\nmean_shift = 20\n'
+        },
+    ),
+    (
+        "parameter below -100 %",
+        "",
+        "inputs.mesh_stiffness_double.stage2.lower",
+        {STIFFNESS: "[inputs.mesh_stiffness_double.stage2]\nupper = 10\nlower = -150\n"},
+    ),
+    (
+        "parameter unknown element",
+        "",
+        "inputs.mesh_stiffness_double.stage9",
+        {"[inputs.mesh_stiffness_double.stage2]": "[inputs.mesh_stiffness_double.stage9]"},
+    ),
+    (
+        "range breaks double >= single",
+        "",
+        "inputs.mesh_stiffness_double.stage2.lower",
+        {STIFFNESS: "[inputs.mesh_stiffness_double.stage2]\nupper = 10\nlower = -50\n"},
+    ),
+    (
+        "range breaks the contact ratio",
+        "+\n[inputs.contact_ratio.stage2]\nupper = 20\nlower = -5\ndistribution = 'uniform'\n",
+        "inputs.contact_ratio.stage2.upper",
+    ),
+    (
+        "normal law beyond -100 % at the plan's edge",
+        "+\n[inputs.bearing_stiffness.gear3]\nupper = 50\nlower = -50\n",
+        "inputs.bearing_stiffness.gear3.lower",
+    ),
+    (
+        "single and double stiffness together",
+        "+\n[inputs.mesh_stiffness_single.stage2]\nupper = 50\nlower = -50\ndistribution = 'uniform'\n",
+        "inputs.mesh_stiffness_double.stage2.lower",
+        {STIFFNESS: "[inputs.mesh_stiffness_double.stage2]\nupper = 20\nlower = -20\n"},
+    ),
+    (
+        "unknown experiment type",
+        "",
+        "experiments[0].type",
+        {PULSE: 'name = "pulse"\ntype = "sine"\n'},
+    ),
+    ("negative duration", "", "experiments[0].duration", {"duration = 0.02\n": "duration = -1\n"}),
+    (
+        "duration as string",
+        "",
+        "experiments[0].duration",
+        {"duration = 0.02\n": 'duration = "long"\n'},
+    ),
+    (
+        "duration not a multiple of output_dt",
+        "",
+        "experiments[0].duration",
+        {"duration = 0.02\n": "duration = 0.02005\n"},
+    ),
+    (
+        "zero output_dt",
+        "",
+        "experiments[1].output_dt",
+        {"duration = 0.01\noutput_dt = 1e-4": "duration = 0.01\noutput_dt = 0"},
+    ),
+    ("on-ramp backwards", "", "experiments[0].on", {PULSE: PULSE + "on = [0.001, 0]\n"}),
+    ("on-ramp as string", "", "experiments[0].on", {PULSE: PULSE + 'on = "0, 0.001"\n'}),
+    ("on-ramp before zero", "", "experiments[0].on", {PULSE: PULSE + "on = [-1, 0.001]\n"}),
+    (
+        "release after the end",
+        "",
+        "experiments[0].off",
+        {"off = [0.01, 0.011]": "off = [0.03, 0.031]"},
+    ),
+    (
+        "release inside the on-ramp",
+        "",
+        "experiments[0].off",
+        {"off = [0.01, 0.011]": "on = [0, 0.001]\noff = [0.0005, 0.0006]"},
+    ),
+    ("torque not finite", "", "experiments[0].torque", {PULSE: PULSE + "torque = nan\n"}),
+    ("key of another type", "", "experiments[0].omega", {PULSE: PULSE + "omega = 1.0\n"}),
+    (
+        "gap position outside [-1, 1]",
+        "",
+        "experiments[0].gap_position",
+        {'gap_position = "drive"': "gap_position = 1.5"},
+    ),
+    (
+        "gap position true",
+        "",
+        "experiments[0].gap_position",
+        {'gap_position = "drive"': "gap_position = true"},
+    ),
+    (
+        "gap position unknown",
+        "",
+        "experiments[0].gap_position",
+        {'gap_position = "drive"': 'gap_position = "middle"'},
+    ),
+    (
+        "experiment name escapes the folder",
+        "",
+        "experiments[1].name",
+        {'name = "startup"': 'name = "../../x"'},
+    ),
+    (
+        "experiment name with a slash",
+        "",
+        "experiments[1].name",
+        {'name = "startup"': 'name = "a/b"'},
+    ),
+    ("experiment name a number", "", "experiments[1].name", {'name = "startup"': "name = 5"}),
+    (
+        "duplicate experiment name",
+        "",
+        "experiments[1].name",
+        {'name = "startup"': 'name = "pulse"'},
+    ),
+    ("zero motor speed", "", "experiments[1].omega", {"omega = 10.0": "omega = 0"}),
+    ("motor speed not a number", "", "experiments[1].omega", {"omega = 10.0": "omega = nan"}),
+    (
+        "load torque as string",
+        "",
+        "experiments[1].load_torque",
+        {STARTUP: STARTUP + 'load_torque = "x"\n'},
+    ),
+    (
+        "custom without duration",
+        "+\n[[experiments]]\ntype = 'custom'\noutput_dt = 1e-4\n",
+        "experiments[2].duration",
+    ),
+    ("custom unknown motor", "+" + CUSTOM + 'motor = "jet"\n', "experiments[2].motor"),
+    (
+        "custom steps as string",
+        "+" + CUSTOM + 'load_torque_steps = "0 0 1 1"\n',
+        "experiments[2].load_torque_steps",
+    ),
+    (
+        "custom step backwards",
+        "+" + CUSTOM + "load_torque_steps = [[0.01, 0, 0.005, 1]]\n",
+        "experiments[2].load_torque_steps[0].t1",
+    ),
+    (
+        "custom step of three numbers",
+        "+" + CUSTOM + "motor_torque_steps = [[0.01, 0, 0.015]]\n",
+        "experiments[2].motor_torque_steps[0]",
+    ),
+    (
+        "custom step after the end",
+        "+" + CUSTOM + "load_torque_steps = [[0.05, 0, 0.06, 1]]\n",
+        "experiments[2].load_torque_steps[0]",
+    ),
+    ("unknown method", "", "sampling.method", {SAMPLING: 'method = "halton"\nn = 12\n'}),
+    ("one sample", "", "sampling.n", {SAMPLING: 'method = "lhs"\nn = 1\n'}),
+    ("n as float", "", "sampling.n", {SAMPLING: 'method = "lhs"\nn = 12.0\n'}),
+    ("n as 1e12", "", "sampling.n", {SAMPLING: 'method = "lhs"\nn = 1e12\n'}),
+    ("sobol not a power of two", "", "sampling.n", {SAMPLING: 'method = "sobol"\nn = 12\n'}),
+    ("saltelli not a power of two", "", "sampling.n", {SAMPLING: 'method = "saltelli"\nn = 12\n'}),
+    ("negative seed", "", "sampling.seed", {"seed = 3": "seed = -1"}),
+    ("cases without cases", "", "sampling.cases", {SAMPLING: 'method = "cases"\n'}),
+    ("cases as one table", "+\n[sampling.cases]\nname = 'x'\n", "sampling.cases"),
+    (
+        "unknown case tolerances",
+        "+\n[[sampling.cases]]\nname = 'x'\ntolerances = 'max'\n",
+        "sampling.cases[0].tolerances",
+    ),
+    (
+        "duplicate case names",
+        "+\n[[sampling.cases]]\nname = 'x'\n[[sampling.cases]]\nname = 'x'\n",
+        "sampling.cases[1].name",
+    ),
+    (
+        "too many realizations to fit",
+        "",
+        "sampling.n",
+        {SAMPLING: 'method = "lhs"\nn = 1000000000000\n'},
+    ),
+    (
+        "traces of a run too long to fit",
+        "",
+        "experiments[0].duration",
+        {"duration = 0.02\n": "duration = 1e9\n"},
+    ),
+    (
+        "a run too long to finish",
+        "",
+        "experiments[0].duration",
+        {"duration = 0.02\noutput_dt = 1e-4": "duration = 1e9\noutput_dt = 1e6"},
+    ),
+    (
+        "kept traces too large",
+        "",
+        "outputs.trace_realizations",
+        {
+            "duration = 0.02\noutput_dt = 1e-4": "duration = 20000.0\noutput_dt = 1e-4",
+            "chunk = 5": "chunk = 1",
+            "trace_realizations = 3": "trace_realizations = 12",
+        },
+    ),
+    ("zero chunk", "", "run.chunk", {"chunk = 5": "chunk = 0"}),
+    ("fractional chunk", "", "run.chunk", {"chunk = 5": "chunk = 2.5"}),
+    ("unknown run key", "", "run.threads", {"chunk = 5": "chunk = 5\nthreads = 2"}),
+    (
+        "traces as string",
+        "",
+        "outputs.traces",
+        {'traces = ["theta5", "delta2"]': 'traces = "theta5"'},
+    ),
+    (
+        "unknown channel",
+        "",
+        "outputs.traces[1]",
+        {'traces = ["theta5", "delta2"]': 'traces = ["theta5", "theta9"]'},
+    ),
+    (
+        "negative trace realizations",
+        "",
+        "outputs.trace_realizations",
+        {"trace_realizations = 3": "trace_realizations = -1"},
+    ),
+    (
+        "outputs as string",
+        "",
+        "analyses.outputs",
+        {
+            'outputs = ["return_difference_arcmin", "pulse.dte_peak2"]': 'outputs = "pulse.dte_peak2"'
+        },
+    ),
+    (
+        "output of an unknown metric",
+        "",
+        "analyses.outputs[1]",
+        {'"pulse.dte_peak2"]': '"pulse.nonsense"]'},
+    ),
+    (
+        "output of an unknown experiment",
+        "",
+        "analyses.outputs[1]",
+        {'"pulse.dte_peak2"]': '"shaker.dte_peak2"]'},
+    ),
+    (
+        "output of another experiment's measure",
+        "",
+        "analyses.outputs[1]",
+        {'"pulse.dte_peak2"]': '"startup.decay_time"]'},
+    ),
+    (
+        "spec of an unknown metric",
+        "",
+        "analyses.specs[0].output",
+        {'output = "return_difference_arcmin"': 'output = "pulse.peak"'},
+    ),
+    ("spec with max and min", "", "analyses.specs[0]", {"max = 6.0": "max = 6.0\nmin = 1.0"}),
+    ("spec level 100", "", "analyses.specs[0].level", {"max = 6.0": "max = 6.0\nlevel = 100"}),
+    ("spec max as string", "", "analyses.specs[0].max", {"max = 6.0": 'max = "6"'}),
+    ("specs as one table", "", "analyses.specs", {"[[analyses.specs]]": "[analyses.specs]"}),
+    (
+        "class name with spaces",
+        "",
+        "analyses.classes[0].name",
+        {CLASS: 'name = "as drawn"\ncost = 2.0\n'},
+    ),
+    ("negative class cost", "", "analyses.classes[0].cost", {CLASS: 'name = "fine"\ncost = -1\n'}),
+    (
+        "class unknown gear",
+        "",
+        "analyses.classes[0].thickness.gear9",
+        {"[analyses.classes.thickness.gear4]": "[analyses.classes.thickness.gear9]"},
+    ),
+    (
+        "class with the standards' sign",
+        "",
+        "analyses.classes[0].thickness.gear4.lower",
+        {CLASS_GEAR4: "[analyses.classes.thickness.gear4]\nupper = -25\nlower = -60\n"},
+    ),
+    (
+        "class normal tails below zero backlash",
+        "",
+        "analyses.classes[0].thickness.gear3.lower",
+        {
+            CLASS_GEAR4: "[analyses.classes.thickness.gear3]\n"
+            + TAILS.format(where="analyses.classes")
+        },
+    ),
+    (
+        "duplicate class names",
+        "+\n[[analyses.classes]]\nname = 'fine'\n",
+        "analyses.classes[1].name",
+    ),
+    (
+        "sobol samples not a power of two",
+        "",
+        "analyses.sobol_samples",
+        {"[analyses]\n": "[analyses]\nsobol_samples = 1000\n"},
+    ),
+    (
+        "second order not a boolean",
+        "",
+        "analyses.second_order",
+        {"[analyses]\n": '[analyses]\nsecond_order = "yes"\n'},
+    ),
+    ("unknown analyses key", "", "analyses.colour", {"[analyses]\n": "[analyses]\ncolour = 1\n"}),
+]
+
+
+def study_text(edit, replacements=None) -> str:
+    text = BASE
+    for old, new in (replacements or {}).items():
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    if edit.startswith("+"):
+        return text + edit[1:]
+    return edit + text
+
+
+@pytest.fixture(autouse=True)
+def sixteen_gib(monkeypatch):
+    """The size checks against a fixed machine, so that they do not depend on this one."""
+    monkeypatch.setattr(studyfile, "memory_bytes", lambda: 16 * 2**30)
+
+
+def test_the_base_study_is_valid(tmp_path):
+    path = tmp_path / "base.toml"
+    path.write_text(BASE)
+    study = load_study(path)
+    assert study.realizations == 12 and [s.name for s in study.experiments] == ["pulse", "startup"]
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_there_are_at_least_sixty_bad_study_files():
+    assert len(CASES) >= 60
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_a_bad_study_file_names_the_key(tmp_path, case):
+    _, edit, key, *replacements = case
+    path = tmp_path / "bad.toml"
+    path.write_text(study_text(edit, *replacements))
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    lines = str(info.value).splitlines()
+    assert lines[0] == "1 mistake in the study file:", str(info.value)
+    assert lines[1].startswith(f"{path}: `{key}`"), lines[1]
+    assert list(tmp_path.iterdir()) == [path]  # nothing written
+
+
+def test_negative_backlash_hints_at_the_standards_sign(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(study_text("", {GEAR4: "[inputs.thickness.gear4]\nupper = -25\nlower = -60\n"}))
+    with pytest.raises(StudyError, match=r"standards print them negative.*upper = 45, lower"):
+        load_study(path)
+
+
+def test_a_run_too_large_names_what_to_change(tmp_path):
+    path = tmp_path / "big.toml"
+    path.write_text(study_text("", {"duration = 0.02\n": "duration = 1e9\n"}))
+    with pytest.raises(StudyError, match=r"TiB, more than this machine's 16 GiB: shorten"):
+        load_study(path)
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda p: p.mkdir(), "a folder, not a study file"),
+        (lambda p: None, "no such study file"),
+        (lambda p: p.write_text("name = [unclosed"), "not a TOML file"),
+        (lambda p: p.write_bytes(b"\xff\xfe name"), "not a TOML file"),
+    ],
+    ids=["folder", "missing", "not TOML", "not UTF-8"],
+)
+def test_a_study_path_that_is_no_study_file_is_named(tmp_path, make, message):
+    path = tmp_path / "study.toml"
+    make(path)
+    with pytest.raises(StudyError, match=message) as info:
+        load_study(path)
+    assert str(info.value).startswith(str(path))
