@@ -1,7 +1,14 @@
-"""The ``tolstack`` command: run a study, show its results."""
+"""The ``tolstack`` command: run a study, show its results.
+
+A user's mistake (in a study file, an argument or a results folder) prints ``error: ...``
+(a study file's mistakes one line each) and exits with status 2, without a traceback
+unless ``--debug`` is given. Ctrl-C during a run says how to resume it.
+"""
 
 from __future__ import annotations
 
+import contextlib
+from importlib import metadata
 from pathlib import Path
 from typing import Annotated
 
@@ -12,19 +19,57 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="Gear tolerances to return difference, dynamics and decisions.",
+    rich_markup_mode=None,  # help texts are plain: "[[sampling.cases]]" stays as written
 )
+USER_ERRORS = (ValueError, OSError)  # StudyError and FolderError are ValueErrors
+INTERRUPTED = 130  # the shell's status of a process ended by Ctrl-C
+_debug = {"on": False}
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"tolstack {metadata.version('tolstack')}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show the traceback of an error.")] = False,
+):
+    """Gear tolerances to return difference, dynamics and decisions."""
+    _debug["on"] = debug
+
+
+@contextlib.contextmanager
+def _user_errors():
+    """Turn a user's mistake into ``error: ...`` and exit status 2."""
+    try:
+        yield
+    except USER_ERRORS as exc:
+        if _debug["on"]:
+            raise
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
 
 
 @app.command()
 def run(
-    study: Annotated[Path, typer.Argument(help="Study file (TOML).")],
+    study: Annotated[Path, typer.Argument(help="Study file (TOML).", show_default=False)],
     out: Annotated[
-        Path | None, typer.Option(help="Results folder [default: reports/<file stem>].")
+        Path | None,
+        typer.Option(help="Results folder.", show_default="reports/<study file stem>"),
     ] = None,
     scheduler: Annotated[
         str | None,
         typer.Option(
-            help="'dask' for a local Dask cluster, or tcp://HOST:PORT of a running scheduler."
+            help="'dask' for a local Dask cluster, or tcp://HOST:PORT of a running scheduler.",
+            show_default="run here",
         ),
     ] = None,
     report: Annotated[bool, typer.Option(help="Write the report when the run is complete.")] = True,
@@ -32,33 +77,88 @@ def run(
 ):
     """Run STUDY, resuming where an earlier run of the same file stopped."""
     from tolstack.runner import run_study
-    from tolstack.studyfile import StudyError, load_study
+    from tolstack.studyfile import load_study
 
     out = out or Path("reports") / study.stem
-    try:
-        run_study(load_study(study), out, scheduler=scheduler, progress=progress)
-    except (StudyError, FileNotFoundError) as exc:
-        typer.echo(str(exc), err=True)
-        raise typer.Exit(2) from None
-    if report:
-        from tolstack.report import write_report
+    with _user_errors():
+        try:
+            run_study(load_study(study), out, scheduler=scheduler, progress=progress)
+            if report:
+                from tolstack.report import write_report
 
-        typer.echo(f"report: {write_report(out)}")
+                typer.echo(f"report: {write_report(out)}")
+        except KeyboardInterrupt:
+            typer.echo(
+                f"\ninterrupted: the finished chunks are kept in {out}; to resume, run the "
+                f"same command again: tolstack run {study} --out {out}",
+                err=True,
+            )
+            raise typer.Exit(INTERRUPTED) from None
 
 
 @app.command()
-def show(results: Annotated[Path, typer.Argument(help="Results folder of `tolstack run`.")]):
-    """Print the summary of a results folder."""
-    from tolstack.results import open_results
+def show(
+    results: Annotated[
+        Path, typer.Argument(help="Results folder of `tolstack run`.", show_default=False)
+    ],
+    experiment: Annotated[
+        str | None, typer.Option(help="Show this experiment only.", show_default="all")
+    ] = None,
+    case: Annotated[
+        str | None,
+        typer.Option(
+            help="Show this fixed case only (a [[sampling.cases]] name).",
+            show_default="all, and the sampled realizations",
+        ),
+    ] = None,
+):
+    """Print the summary of RESULTS, the fixed cases apart from the sampled ones."""
+    from tolstack.results import CASE, Results, open_results, sampled_rows
 
-    res = open_results(results)
-    m = res.manifest
+    with _user_errors():
+        res = open_results(results)
+        m = res.manifest
+        metrics, samples = res.metrics, res.samples
+        experiments = list(metrics.index.unique("experiment"))
+        if experiment is not None and experiment not in experiments:
+            raise ValueError(
+                f"`--experiment` = {experiment!r}: not in {results}; its experiments: "
+                f"{', '.join(experiments)}."
+            )
+        cases = samples[CASE].dropna()
+        if case is not None and case not in set(cases):
+            known = ", ".join(repr(c) for c in cases) or "none"
+            raise ValueError(f"`--case` = {case!r}: not in {results}; its cases: {known}.")
+    if experiment is not None:
+        metrics = metrics.xs(experiment, level="experiment", drop_level=False)
+        metrics = metrics.dropna(axis=1, how="all")  # the other experiments' measures
     typer.echo(
         f"{m['name']}: {m['realizations']} realizations, method {m['method']}, "
         f"seed {m['seed']}, study sha256 {m['digest'][:12]}"
     )
     with pd.option_context("display.width", 160, "display.max_columns", 20):
-        typer.echo(res.summary().to_string(float_format=lambda x: f"{x:.4g}"))
+        sampled = sampled_rows(samples).index
+        if case is None and len(sampled):
+            part = metrics[metrics.index.get_level_values("realization").isin(sampled)]
+            summary = Results.from_frames(samples.loc[sampled], part, m).summary()
+            typer.echo(f"\nsampled realizations ({len(sampled)}):")
+            typer.echo(summary.to_string(float_format=lambda x: f"{x:.4g}"))
+            for name, table in part.groupby(level="experiment"):
+                if (table["status"] != 0).all():
+                    typer.echo(f"every realization of {name!r} failed (status non-finite/diverged)")
+        for realization, name in cases.items():
+            if case is None or name == case:
+                typer.echo(f"\ncase {name!r} (realization {realization}):")
+                typer.echo(_case_table(metrics.xs(realization, level="realization")))
+
+
+def _case_table(rows: pd.DataFrame) -> str:
+    """One case's values, one row a quantity and one column an experiment."""
+    from tolstack.kernel.layout import STATUS
+
+    rows = rows.assign(status=rows["status"].map(dict(enumerate(STATUS))))
+    table = rows.T.map(lambda v: f"{v:.4g}" if isinstance(v, float) else str(v))
+    return table.to_string()
 
 
 if __name__ == "__main__":
