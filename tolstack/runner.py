@@ -167,6 +167,9 @@ def run_study(study: Study, out, scheduler: str | None = None, progress: bool = 
     """
     out = Path(out)
     check_scheduler(scheduler)
+    for spec in study.experiments:  # before anything is written
+        folder.inside(out, folder.chunk_stem(spec.name, 0, 1))
+        folder.inside(out, folder.traces_file(spec.name))
     _make_folder(out)
     with folder_lock(out):
         _remove_temporaries(out)
@@ -378,6 +381,9 @@ def _samples(study: Study, out: Path, manifest: dict) -> pd.DataFrame:
     if path.exists():
         try:
             samples = folder.read_parquet(path, expect)
+            if known is not None and folder.frame_digest(samples) != known:
+                raise FolderError(f"{path}: damaged (its sha256 differs from the manifest's).")
+            return samples
         except FolderError as exc:
             if exc.foreign:
                 raise FolderError(
@@ -386,15 +392,6 @@ def _samples(study: Study, out: Path, manifest: dict) -> pd.DataFrame:
                     foreign=True,
                 ) from None
             _say(f"{exc} Drawing the samples again from the seed.")
-        else:
-            if known is not None and folder.frame_digest(samples) != known:
-                raise FolderError(
-                    f"{path}: not the samples this folder's results were computed from (their "
-                    "sha256 differs from the manifest's); remove the folder or choose another "
-                    "--out.",
-                    foreign=True,
-                )
-            return samples
     fresh = study.samples()
     if known is not None and folder.frame_digest(fresh) != known:
         raise FolderError(
