@@ -249,7 +249,8 @@ CASES = [
     ),
     (
         "single and double stiffness together",
-        "+\n[inputs.mesh_stiffness_single.stage2]\nupper = 50\nlower = -50\ndistribution = 'uniform'\n",
+        "+\n[inputs.mesh_stiffness_single.stage2]\nupper = 50\nlower = -50\n"
+        "distribution = 'uniform'\n",
         "inputs.mesh_stiffness_double.stage2.lower",
         {STIFFNESS: "[inputs.mesh_stiffness_double.stage2]\nupper = 20\nlower = -20\n"},
     ),
@@ -438,9 +439,7 @@ CASES = [
         "outputs as string",
         "",
         "analyses.outputs",
-        {
-            'outputs = ["return_difference_arcmin", "pulse.dte_peak2"]': 'outputs = "pulse.dte_peak2"'
-        },
+        {'["return_difference_arcmin", "pulse.dte_peak2"]': '"pulse.dte_peak2"'},
     ),
     (
         "output of an unknown metric",

@@ -20,6 +20,13 @@ def stage(**change):
     return ts.Stage(**(kw | change))
 
 
+def tails_chain():
+    """A stage whose lower limits give zero backlash, gear 1 a wide normal law: its
+    tails reach below zero backlash although no band does."""
+    wide = D(10, -25, sigma_level=0.5)
+    return ts.Chain([stage(thickness=(wide, D(25, 25)), centre_distance=D(0, 0))])
+
+
 @pytest.mark.parametrize(
     "make, pattern",
     [
@@ -46,8 +53,60 @@ def stage(**change):
         ),
         (lambda: ts.Chain([]), r"`stages` = \(\): must be a non-empty"),
         (lambda: ts.return_difference(stage(), constant=-1), r"`constant` = -1: must be > 0"),
+        (
+            lambda: stage(teeth=(1, 1)),
+            r"`teeth` = \(1, 1\): the contact ratio of these standard teeth, 0\.8\d+, must be >= 1",
+        ),
+        (lambda: stage(teeth=18), r"`teeth` = 18: must be a pair \(driving, driven\)"),
+        (lambda: stage(teeth="18"), r"`teeth` = '18': must be a pair"),
+        (
+            lambda: stage(thickness=D(45, 20)),
+            r"`thickness` = Deviation\(.*\): must be two Deviation",
+        ),
+        (
+            lambda: stage(thickness=(D(-20, -45), D(-25, -60))),
+            r"`thickness` = .*: the lower limits \(-45, -60, -15 µm\) give a backlash of "
+            r"-87\.4 µm, which must be >= 0 .*Deviation\.from_standard\(upper=-20, lower=-45\)",
+        ),
+        (
+            lambda: stage(centre_distance=D.symmetric(50)),
+            r"`centre_distance` = .*: the lower limits \(20, 25, -50 µm\) give a backlash "
+            r"of -3\.64",
+        ),
+        (
+            lambda: D(1e308, -1e308),
+            r"`upper` = 1e\+308: the band `upper` - `lower` = inf µm must be",
+        ),
+        (lambda: ts.wilson_interval(5, 3), r"`failures` = 5: must be <= `n` = 3"),
+        (lambda: ts.wilson_interval(-1, 3), r"`failures` = -1: must be >= 0"),
+        (lambda: ts.wilson_interval(1.5, 3), r"`failures` = 1.5: must be a whole number"),
+        (
+            lambda: ts.reference_drive().replace(pinion_teeth=[18.5, 18]),
+            r"`pinion_teeth` = \[18\.5, 18\.0\]: every element must be a whole number",
+        ),
+        (
+            lambda: tails_chain().half_gaps(tails_chain().sample(n=64, seed=1)),
+            r"`stage1\.backlash_um` = -\d+\.?\d* at sample \d+: must be >= 0 .*truncated_normal",
+        ),
     ],
 )
 def test_bad_input_names_field_value_and_rule(make, pattern):
     with pytest.raises(ValueError, match=pattern):
         make()
+
+
+def test_the_standards_sign_is_taken_explicitly():
+    s = stage(thickness=(D.from_standard(upper=-20, lower=-45), D.from_standard(-25, -60)))
+    assert (s.thickness[0].upper, s.thickness[0].lower) == (45, 20)
+
+
+def test_a_whole_float_of_harmonics_reaches_the_kernel_as_an_integer():
+    train = ts.reference_drive().replace(fourier_harmonics=2.0)
+    assert type(train.fourier_harmonics) is int and train.fourier_harmonics == 2
+
+
+def test_a_backlash_of_zero_is_allowed():
+    chain = ts.Chain([stage(thickness=(D(10, 10), D(15, 15)), centre_distance=D(-25, -25))])
+    samples = chain.sample(n=8, seed=0)
+    assert samples["stage1.backlash_um"].abs().max() < 1e-12
+    assert (chain.half_gaps(samples) >= 0).all()
