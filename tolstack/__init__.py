@@ -25,6 +25,7 @@ _EXPORTS = {
     "Stage": "tolstack.gears",
     "reference_chain": "tolstack.reference",
     "reference_drive": "tolstack.reference",
+    "FolderError": "tolstack.results",
     "Results": "tolstack.results",
     "open_results": "tolstack.results",
     "EXACT_CONSTANT": "tolstack.return_difference",
