@@ -315,6 +315,12 @@ CASES = [
         {'gap_position = "drive"': 'gap_position = "middle"'},
     ),
     (
+        "gap position with the paper's backlash model",
+        "",
+        "experiments[0].gap_position",
+        {"[drive.override]\n": '[drive.override]\nbacklash_model = "paper"\n'},
+    ),
+    (
         "experiment name escapes the folder",
         "",
         "experiments[1].name",

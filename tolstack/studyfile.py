@@ -101,7 +101,7 @@ _DEVIATION_KEYS = ("upper", "lower", "limit", "distribution", "sigma_level", "me
 NAME = re.compile(r"[A-Za-z0-9_-]+")  # experiment (they name files) and class names
 # an experiment's keys that must be > 0, and the fields of SpeedStartup by the key a
 # study gives them
-_POSITIVE = ("duration", "output_dt", "omega")
+_POSITIVE = ("duration", "output_dt")
 _STUDY_KEYS = {"motor_speed": "omega", "load_torque_constant": "load_torque"}
 MAX_REALIZATION_STEPS = 1e15  # about a year at the benchmark's 30 M realization-steps/s
 _POSITIONS = ", ".join((*GAP_POSITIONS, "sampled"))
@@ -142,7 +142,7 @@ def load_study(path) -> Study:
         errors.add("description", doc["description"], "must be a string")
     train = _drive(doc.get("drive", {}), errors)
     chain, parameters, written = _inputs(doc.get("inputs", {}), train, errors)
-    experiments, measures = _experiments(doc.get("experiments", []), errors)
+    experiments, measures = _experiments(doc.get("experiments", []), train.backlash_model, errors)
     sampling = _sampling(doc.get("sampling", {}), errors)
     run = _table(doc.get("run", {}), "run", ("chunk",), errors)
     chunk = errors.integer("run.chunk", run.get("chunk", 32), 1)
@@ -466,14 +466,24 @@ def _check_ranges(train, parameters, keys, errors) -> None:
                 report(double, "lower", problem, given)
 
 
-def _gap_position(key, value, errors):
-    if isinstance(value, str) and value in (*GAP_POSITIONS, "sampled"):
+def _gap_position(key, value, backlash_model, errors):
+    """An experiment's ``gap_position``: None (left out: centred, or the back flank of
+    the paper's backlash model), a name, "sampled" or a fraction in [-1, 1]."""
+    if backlash_model == "paper" and value not in (None, "back"):
+        errors.add(
+            key,
+            value,
+            "must be 'back' (or left out) with drive.override.backlash_model 'paper', whose "
+            "teeth start on the back flank",
+        )
+        return None
+    if value is None or isinstance(value, str) and value in (*GAP_POSITIONS, "sampled"):
         return value
     number = isinstance(value, int | float) and not isinstance(value, bool)
     if number and math.isfinite(value) and -1.0 <= value <= 1.0:
         return float(value)
     errors.add(key, value, f"must be one of {_POSITIONS}, or a number in [-1, 1]")
-    return "centred"
+    return None
 
 
 def _experiment_value(key, field, annotation, value, errors):
@@ -560,7 +570,7 @@ def _experiment(key, kind, item, errors) -> Experiment | None:
     return experiment if len(errors.lines) == mistakes else None
 
 
-def _experiments(items, errors):
+def _experiments(items, backlash_model, errors):
     """The experiments, and what each one the file names measures (None where its type
     is unknown), valid or not, so that the outputs are not blamed for its mistakes."""
     specs, names, measures = [], set(), {}
@@ -578,7 +588,9 @@ def _experiments(items, errors):
             errors.add(f"{key}.name", name, "must be unique")
         names.add(str(name))
         kind = item.pop("type", "custom")
-        position = _gap_position(f"{key}.gap_position", item.pop("gap_position", "centred"), errors)
+        position = _gap_position(
+            f"{key}.gap_position", item.pop("gap_position", None), backlash_model, errors
+        )
         if not isinstance(kind, str) or kind not in EXPERIMENT_TYPES:
             errors.add(f"{key}.type", kind, f"must be one of {', '.join(EXPERIMENT_TYPES)}")
             measures[str(name)] = None
