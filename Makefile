@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: study test bench lint clean
+.PHONY: study test bench lint clean examples
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,6 +14,12 @@ $(STAMP): pyproject.toml
 
 study: $(STAMP)
 	$(BIN)/tolstack run studies/tolerance.toml --out reports/tolerance
+
+# the small finished study that ships for the README and the notebook
+examples: $(STAMP)
+	rm -rf examples/results/small
+	$(BIN)/tolstack run examples/small.toml --out examples/results/small --no-report --no-progress
+	rm -r examples/results/small/chunks examples/results/small/.lock
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

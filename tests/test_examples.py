@@ -1,9 +1,7 @@
 """The results that ship in examples/results/small are what examples/small.toml gives
 with this code, small enough for the repository, and not ignored by git.
 
-If the model changes, make them again as the README says:
-``rm -rf examples/results/small && tolstack run examples/small.toml --out
-examples/results/small --no-report && rm -r examples/results/small/chunks``.
+If the model changes, make them again with ``make examples``.
 """
 
 import hashlib

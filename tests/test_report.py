@@ -16,7 +16,7 @@ from PIL import Image
 from tests.test_study import TINY
 from tolstack import analysis
 from tolstack.report import write_report
-from tolstack.results import open_results
+from tolstack.results import open_results, read_manifest, stamp, write_parquet
 from tolstack.runner import run_study
 from tolstack.studyfile import load_study
 
@@ -40,7 +40,7 @@ output = "pulse.dte_peak2"
 max = 1e-3
 level = 95
 [[analyses.classes]]
-name = "as drawn"
+name = "as-drawn"
 cost = 1.0
 [[analyses.classes]]
 name = "fine"
@@ -99,7 +99,7 @@ def test_report_figures_and_links(report):
         image = np.asarray(Image.open(figure).convert("L"), dtype=float)
         assert image.shape[0] > 100 and image.shape[1] > 100
         assert image.std() > 5.0, figure.name  # not a blank canvas
-    assert "The cheapest class that meets every spec is 'as drawn'." in markdown
+    assert "The cheapest class that meets every spec is 'as-drawn'." in markdown
     for table in ("decision", "sobol_return_difference", "delta_outputs", "inputs"):
         for ext in ("csv", "md", "html"):
             assert (out / "tables" / f"{table}.{ext}").stat().st_size > 0
@@ -115,7 +115,7 @@ def test_the_report_opens_with_its_answer(report):
     out, _ = report
     markdown = (out / "report.md").read_text()
     first = markdown.split("\n\n")[1]  # the paragraph after the title
-    assert first.startswith("**Buy 'as drawn'** (relative cost 1): it is the cheapest")
+    assert first.startswith("**Buy 'as-drawn'** (relative cost 1): it is the cheapest")
     assert "Gear 4 tooth thickness carries" in first
     page = (out / "index.html").read_text()
     assert page.index("<p class='answer'>") < page.index("<h2")
@@ -133,7 +133,7 @@ def test_tables_read_as_an_engineers_and_show_the_computed_numbers(report):
     study = load_study(out / "study.toml")
     specs, classes = study.analyses["specs"], study.analyses["classes"]
     table, cheapest = analysis.decision_table(res, specs, classes, seed=2)
-    assert cheapest == "as drawn"
+    assert cheapest == "as-drawn"
     decision = (out / "tables" / "decision.md").read_text().splitlines()
     header = [c.strip() for c in decision[0].strip("|").split("|")]
     assert header[:8] == [
@@ -186,6 +186,8 @@ def test_failed_realizations_are_left_out_of_the_bands_and_counted(report, tmp_p
     shutil.copytree(out, copy)
     results = pd.read_parquet(copy / "results.parquet")
     results.loc[("pulse", 3), "status"] = 2
-    results.to_parquet(copy / "results.parquet")
+    manifest = read_manifest(copy / "manifest.json")
+    stamped = stamp(manifest["digest"], 0, manifest["realizations"])
+    write_parquet(copy / "results.parquet", results, stamped)
     write_report(copy)
     assert "over 5 sampled realizations (1 failed, left out)" in (copy / "report.md").read_text()

@@ -17,10 +17,18 @@ from tolstack.gears import Chain
 from tolstack.results import CASE, gap_position_column, half_gap_column, parameter_column
 from tolstack.return_difference import evaluate_chain
 from tolstack.sampling import saltelli_sample, unit_sample
+from tolstack.simulate import METRICS
 from tolstack.tolerance import quantiles
 from tolstack.train import ELEMENTS, DriveTrain
 
 CASE_TOLERANCES = ("centre", "zero")
+
+
+def experiment_metrics(kind: type[Experiment]) -> list[str]:
+    """What an experiment of class ``kind`` measures per realization: the kernel metrics
+    and, where it has a response channel, its response measures."""
+    responses = kind.RESPONSES if kind.response_channel is not None else {}
+    return [*METRICS, *responses]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +39,11 @@ class ExperimentSpec:
     type: str
     experiment: Experiment
     gap_position: object = None  # None: centred (the back flank in the paper mode)
+
+    @property
+    def metrics(self) -> list[str]:
+        """What the experiment measures per realization (:func:`experiment_metrics`)."""
+        return experiment_metrics(type(self.experiment))
 
     @property
     def sampled_gap_position(self) -> bool:
