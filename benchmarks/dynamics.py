@@ -5,8 +5,16 @@ On the reference drive with backlash on and the paper's torque pulse: realizatio
 per second of the tolstack kernel, of the straightforward per-realization loop
 (``plain_kernel.py``) and of scipy's DOP853 (rtol 1e-8) per realization, with their
 ratios and the agreement of the two kernels; numba compile time and cached start-up,
-each in a fresh process; peak resident memory of 4096 realizations of 3 million steps
-keeping 2000 points of 4 channels, against the same with a tenth of the steps.
+each in a fresh process; peak resident memory of 1024 realizations of 200,000 steps
+keeping 2000 points of 4 channels, against the same with a tenth of the steps (the same
+peak shows that memory does not grow with the steps).
+
+Against the hand-written C version (``c_kernel.c`` through ``c_reference.py``, gcc
+``-O3 -march=native -ffast-math``, OpenMP over the same threads) when gcc is present:
+the two are timed back to back, three times, and the median of the three ratios is
+printed. The fraction of the machine's FP64 peak takes ``FLOPS_PER_STEP`` flops per
+realization-step and a peak of 2 FMA units x the vector width (8 doubles with AVX-512,
+4 with AVX2) x 2 flops per cycle and core, at the clock /proc/cpuinfo gives.
 """
 
 import os
@@ -26,6 +34,9 @@ from tolstack.simulate import _initial_state, _steps
 import plain_kernel
 
 REALIZATIONS = 512
+# flops of one RK4 step of one realization on this problem, counted from the kernel's
+# source (issue 15: about 970, 28 % of them in the arithmetic tanh, 16 divisions)
+FLOPS_PER_STEP = 970
 PULSE = dict(off=(0.02, 0.021), duration=0.05, output_dt=1e-3)  # s: released inside the run
 GAP = 20e-6  # m
 
@@ -91,6 +102,54 @@ def solve_ivp_rate(dt):
     return round(exp.duration / dt) / elapsed, sol.nfev
 
 
+def versus_c(n, repeats=3):
+    """``(tolstack rate, C rate, median of the per-repeat ratios, C description)``,
+    timed back to back in this process; None when gcc is missing."""
+    import c_reference
+
+    lib = c_reference.compile()
+    if lib is None:
+        return None
+    train, gaps, exp = _inputs(n)
+    x0, params, load, dt, steps, every = c_reference.benchmark_problem(n)
+    out = np.empty((n, steps // every + 1))
+    c_reference.integrate(lib, x0[:2], params[:2], load, dt, every, every, np.empty((2, 2)))
+    ts.simulate(train, exp, gaps[:2], gap_position="drive", channels=())
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        ds = ts.simulate(train, exp, gaps, gap_position="drive", channels=("theta5",))
+        mine = n * ds.attrs["steps"] / (time.perf_counter() - start)
+        start = time.perf_counter()
+        c_reference.integrate(lib, x0, params, load, dt, steps, every, out, numba.get_num_threads())
+        rates.append((mine, n * steps / (time.perf_counter() - start)))
+    ratios = sorted(a / b for a, b in rates)
+    return (
+        np.median([a for a, _ in rates]),
+        np.median([b for _, b in rates]),
+        ratios[1],
+        lib.description,
+    )
+
+
+def fp64_peak():
+    """``(flops/s, description)`` of the machine's FP64 peak on the threads in use."""
+    lines = open("/proc/cpuinfo").read().splitlines()
+
+    def field(name):
+        return next(line for line in lines if line.startswith(name)).split(":", 1)[1]
+
+    flags, mhz = set(field("flags").split()), float(field("cpu MHz"))
+    width = 8 if "avx512f" in flags else 4 if "avx2" in flags else 2
+    fma = 2 if "fma" in flags else 1
+    cores = numba.get_num_threads()
+    peak = cores * mhz * 1e6 * 2 * width * fma
+    return peak, (
+        f"{cores} cores x {mhz / 1000:.2f} GHz x 2 units x {width} doubles x {fma} "
+        f"(FMA) flops, assuming 2 FMA units per core at the /proc/cpuinfo clock"
+    )
+
+
 def _fresh_process(code, env=None):
     return subprocess.run(
         [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
@@ -111,14 +170,14 @@ def startup_times():
 
 
 def peak_memory(steps):
-    """Peak resident MiB and seconds of 4096 realizations of ``steps`` RK4 steps keeping
+    """Peak resident MiB and seconds of 1024 realizations of ``steps`` RK4 steps keeping
     2000 output points of 4 channels, in a fresh process."""
     code = f"""
 import resource, time, numpy as np, tolstack as ts
 train = ts.reference_drive()
 out_dt = {steps // 2000} * train.stable_dt()
 exp = ts.TorquePulse(duration=2000 * out_dt, output_dt=out_dt, off=(1000 * out_dt, 1001 * out_dt))
-gaps = np.random.default_rng(0).uniform(0.5, 1.5, (4096, 2)) * {GAP}
+gaps = np.random.default_rng(0).uniform(0.5, 1.5, (1024, 2)) * {GAP}
 t = time.perf_counter()
 ds = ts.simulate(train, exp, gaps, channels=("theta5", "omega5", "delta1", "delta2"))
 print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, time.perf_counter() - t,
@@ -155,11 +214,23 @@ def main():
         f"  fresh process, empty cache (import + compile) to the first step: {compile_s:.1f} s;"
         f" cached start-up: {cached_s:.1f} s"
     )
-    for steps in (300_000, 3_000_000):
+    compared = versus_c(REALIZATIONS)
+    if compared is not None:
+        mine, c_rate, ratio, description = compared
+        print(
+            f"  vs hand-written C    {c_rate / 1e6:8.2f} M realization-steps/s ({description}); "
+            f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3, back to back)"
+        )
+    peak, assumption = fp64_peak()
+    print(
+        f"  FP64 peak fraction: {rate * FLOPS_PER_STEP / peak:.1%} of {peak / 1e9:.0f} GFLOP/s "
+        f"({FLOPS_PER_STEP} flops per realization-step; {assumption})"
+    )
+    for steps in (20_000, 200_000):
         mib, seconds, done = peak_memory(steps)
         print(
-            f"  4096 realizations x {done:,} steps, 2000 points x 4 channels kept: peak "
-            f"{mib:,.0f} MiB resident, {seconds:.0f} s ({4096 * done / seconds / 1e6:.1f} M/s)"
+            f"  1024 realizations x {done:,} steps, 2000 points x 4 channels kept: peak "
+            f"{mib:,.0f} MiB resident, {seconds:.0f} s ({1024 * done / seconds / 1e6:.1f} M/s)"
         )
 
 

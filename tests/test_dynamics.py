@@ -251,7 +251,7 @@ def test_adams_step_at_hand_computed_points():
 def test_unstable_dt_is_refused_with_the_limit():
     train = ts.reference_drive()
     limit = train.stability_limit()
-    with pytest.raises(ValueError, match=r"`dt` = .*stability limit 6\.72\de-06 s"):
+    with pytest.raises(ValueError, match=r"`dt` = .*stability limit 7\.56\de-06 s"):
         ts.simulate(
             train, ts.TorquePulse(duration=0.01, output_dt=1e-3), np.zeros((1, 2)), dt=1.5 * limit
         )
@@ -259,22 +259,39 @@ def test_unstable_dt_is_refused_with_the_limit():
 
 
 def test_stability_limit_is_real():
-    # just below the limit RK4 stays bounded, 30% above it the kernel flags divergence
+    # the exact RK4 limit of the undamped linear train (all eigenvalues on the imaginary
+    # axis: 2 sqrt(2) / max|lambda|): at 0.99x RK4 stays bounded over 10,000 steps, at
+    # 1.01x the kernel flags divergence (2.6 / max|lambda| would be stable there)
     train = conservative_train("none")
-    exp = ts.Experiment(duration=2e-3, output_dt=2e-3)
-    ok = ts.simulate(
-        train,
-        exp,
-        np.full((1, 2), GAP),
-        gap_position="drive",
-        dt=0.98 * train.stability_limit(),
-        channels=(),
-    )
-    assert ok.status.item() == 0
-    bad = _raw(train, exp, 1.3 * train.stability_limit())
+    limit = train.stability_limit()
+    M, C, K = train.matrices()
+    lam = np.sqrt(linalg.eigh(K, M, eigvals_only=True).max())
+    assert limit == pytest.approx(2.0 * np.sqrt(2.0) / lam, rel=1e-9)
+    exp = ts.Experiment(duration=1e4 * limit, output_dt=1e4 * limit)
+    out, metrics, status = _raw(train, exp, 0.99 * limit)
+    assert status[0] == L.OK
+    assert metrics[0, L.DTE_PEAK1] <= 1.01 * GAP  # starts at GAP on the drive flank
+    bad = _raw(train, exp, 1.01 * limit)
     assert bad[2][0] in (L.DIVERGED, L.NON_FINITE)
     # a failed realization's traces are NaN throughout, from the first point on
     assert np.isnan(bad[0][0]).all() and np.isnan(bad[1][0]).all()
+
+
+def test_stability_limit_on_the_damped_reference_drive():
+    # with damping the fastest pair leaves the imaginary axis: the limit is the first
+    # root of |R(h lambda)| = 1 along its ray, checked here against R itself
+    train = ts.reference_drive()
+    M, C, K = train.matrices()
+    n = M.shape[0]
+    minv = np.diag(1.0 / np.diag(M))
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ C]])
+    lam = linalg.eigvals(A)
+    h = train.stability_limit()
+    R = lambda z: 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24  # noqa: E731
+    for frac in np.linspace(0.01, 1.0, 200):
+        assert np.abs(R(frac * h * lam)).max() <= 1.0 + 1e-9
+    assert np.abs(R(1.001 * h * lam)).max() > 1.0
+    assert h * np.abs(lam).max() == pytest.approx(2.92, abs=0.01)  # issue 15's 2.92 / |lambda|
 
 
 def _raw(train, exp, dt):

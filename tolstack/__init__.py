@@ -15,6 +15,18 @@ import types
 # benchmark. It takes effect if numba is not imported before tolstack; results are the
 # same either way (no fast-math: the same IEEE operations, packed or not).
 os.environ.setdefault("NUMBA_SLP_VECTORIZE", "1")
+# LLVM's tuning for AVX-512 CPUs ("prefer-256-bit") keeps the vectorisers at 256-bit
+# ymm registers; the host's features without it let the lane loops use 512-bit zmm:
+# 1.2-1.26x on the benchmark (issue 15, measured against the C version in the same run),
+# the same bits (still IEEE, no fast-math; each lane's operations do not change). Only
+# where neither NUMBA_CPU_NAME nor NUMBA_CPU_FEATURES is set, and numba is imported after.
+if "NUMBA_CPU_NAME" not in os.environ and "NUMBA_CPU_FEATURES" not in os.environ:
+    import llvmlite.binding as _llvm
+
+    _features = _llvm.get_host_cpu_features().flatten()
+    if "+avx512f" in _features.split(","):
+        os.environ["NUMBA_CPU_NAME"] = _llvm.get_host_cpu_name()
+        os.environ["NUMBA_CPU_FEATURES"] = _features + ",-prefer-256-bit"
 
 _EXPORTS = {
     "Experiment": "tolstack.experiment",

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
+from scipy import linalg, optimize
 
 from tolstack import validation as check
 from tolstack.kernel import layout as L
@@ -27,7 +27,6 @@ BACKLASH_MODELS = {
     "none": L.BACKLASH_NONE,
 }
 
-STABILITY_RADIUS = 2.6  # |lambda dt| of classical RK4 near the imaginary axis (docs/model.md §6)
 SAFETY_FACTOR = 0.5  # fraction of the stability limit used by stable_dt
 MIN_STEPS_PER_PERIOD = 6  # steps per period of the highest mode, at least
 
@@ -244,8 +243,9 @@ class DriveTrain:
         return limit, dt
 
     def stability_limit(self, motor: str = "fixed") -> float:
-        """Largest stable RK4 step [s]: ``2.6 / max|lambda|`` over the eigenvalues of
-        the linearised engaged system (smallest over realizations)."""
+        """Largest stable RK4 step [s]: the largest ``h`` with ``|R(h' lambda)| <= 1``
+        for every ``0 < h' <= h`` and every eigenvalue ``lambda`` of the linearised
+        engaged system (:func:`rk4_limit`; smallest over realizations)."""
         return self.step_limits(motor)[0]
 
     def stable_dt(self, motor: str = "fixed") -> float:
@@ -325,14 +325,56 @@ def _angular_frequencies(M, K):
     return np.sqrt(np.clip(linalg.eigh(K, M, eigvals_only=True), 0.0, None))
 
 
+_MARGIN = 1e-12  # |R|^2 - 1 below this counts as bounded (rounding of an undamped mode)
+
+
+def rk4_stability(z):
+    """The classical RK4 stability function ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24``."""
+    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+
+
+def rk4_limit(lam) -> np.ndarray:
+    """Exact RK4 step limit [s] of each eigenvalue ``lam`` [1/s]: the first ``h > 0``
+    along the ray ``h lam`` at which ``|R(h lam)|`` reaches 1 (docs/model.md §6).
+
+    On the imaginary axis that is ``2 sqrt(2) / |lam|``, on the negative real axis
+    ``2.785 / |lam|``. An eigenvalue at 0 (a rigid-body mode) sets no limit (inf); one
+    with ``Re lam > 0`` is unstable at every step (0).
+    """
+    lam = np.atleast_1d(np.asarray(lam, dtype=complex))
+    size = np.abs(lam)
+    limit = np.full(lam.shape, np.inf)
+    live = size > 1e-9 * size.max(initial=0.0)
+    u = lam[live] / size[live]
+    # |R(s u)|^2 - 1 on a grid of s = h |lam| that brackets the region's boundary
+    # (its radius is below 3.1 in every direction), then brentq on the first bracket
+    s = np.linspace(0.0, 3.2, 3201)[1:]
+    # (less a rounding margin, so that an undamped mode's |R| = 1 - s^6/72 + ... is not
+    # taken for growth near s = 0)
+    excess = np.abs(rk4_stability(s[:, None] * u)) ** 2 - 1.0 - _MARGIN
+    out = np.zeros(u.shape)
+    for j in range(u.size):
+        above = np.nonzero(excess[:, j] > 0.0)[0]
+        if above.size == 0 or above[0] == 0:
+            continue  # unstable from the start (Re u > 0) or nowhere on the grid
+        k = above[0]
+        out[j] = optimize.brentq(
+            lambda r, c=u[j]: abs(rk4_stability(r * c)) ** 2 - 1.0 - _MARGIN,
+            s[k - 1],
+            s[k],
+            xtol=1e-15,
+        )
+    limit[live] = out / size[live]
+    return limit
+
+
 @functools.lru_cache(maxsize=4096)
 def _eigen_limits(row: bytes, mesh_model: str, harmonics: int, motor: str):
-    """``(2.6 / max|lambda|, highest undamped angular frequency)`` of one parameter row
-    (its bytes, so that the result can be remembered)."""
+    """``(exact RK4 step limit, highest undamped angular frequency)`` of one parameter
+    row (its bytes, so that the result can be remembered)."""
     p = np.frombuffer(row)
     M, C, K = _matrices(p, (mesh_model, harmonics), motor, "stiffest")
     n = M.shape[0]
     minv = np.diag(1.0 / np.diag(M))
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ K, -minv @ C]])
-    lam = np.abs(linalg.eigvals(A)).max()
-    return STABILITY_RADIUS / lam, _angular_frequencies(M, K).max()
+    return float(rk4_limit(linalg.eigvals(A)).min()), _angular_frequencies(M, K).max()
