@@ -622,12 +622,13 @@ def _paper(doc, out, res, study):
 
 def _bands(doc, out, res, study):
     shown = False
+    sampled_index = res.sampled.index
     for spec in study.experiments:
         traces = res.traces.get(spec.name)
         channel = spec.experiment.response_channel
         if traces is None or channel is None or channel not in traces:
             continue
-        sampled = [r for r in traces.realization.values if r in res.sampled.index]
+        sampled = [r for r in traces.realization.values if r in sampled_index]
         ok = res.metrics.xs(spec.name, level="experiment")["status"] == 0
         keep = [r for r in sampled if ok[r]]
         failed = len(sampled) - len(keep)
