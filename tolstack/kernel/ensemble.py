@@ -35,7 +35,7 @@ from numba import njit, prange
 
 from tolstack.kernel import layout as L
 from tolstack.kernel.excitation import step_sum
-from tolstack.kernel.friction import tanh
+from tolstack.kernel.friction import saturated, tanh
 from tolstack.kernel.mesh import (
     dead_zone_force,
     fourier_coefficients,
@@ -288,13 +288,30 @@ def rhs(
             ) * W[_at(X.r + rot + g, ln)]
     for i in range(rot):
         if coulomb[i]:
-            for ln in range(LANES):
-                w = W[_at(v + i, ln)]
-                W[_at(X.slope + dof + i, ln)] -= (
-                    W[_at(X.p + P.tc + i, ln)]
-                    * tanh(w / W[_at(X.p + P.ws, ln)])
-                    * W[_at(X.r + i, ln)]
-                )
+            _coulomb(stages, W, i)
+
+
+@njit(**OPTIONS)
+def _coulomb(stages, W, i):
+    """Subtract rotation ``i``'s Coulomb friction ``Tc tanh(w / w_s) / J`` from its
+    acceleration; where every lane's speed saturates the tanh (almost every step of a
+    turning shaft), as ``Tc sign(w) / J``, the same numbers without the series."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    v, a = X.stage_input + _dof(ns) + i, X.slope + _dof(ns) + i
+    unsaturated = 0
+    for ln in range(LANES):
+        unsaturated += 0 if saturated(W[_at(v, ln)], W[_at(X.p + P.ws, ln)]) else 1
+    if unsaturated == 0:
+        for ln in range(LANES):
+            sign = math.copysign(1.0, W[_at(v, ln)])
+            W[_at(a, ln)] -= W[_at(X.p + P.tc + i, ln)] * sign * W[_at(X.r + i, ln)]
+        return
+    for ln in range(LANES):
+        w = W[_at(v, ln)]
+        W[_at(a, ln)] -= (
+            W[_at(X.p + P.tc + i, ln)] * tanh(w / W[_at(X.p + P.ws, ln)]) * W[_at(X.r + i, ln)]
+        )
 
 
 @njit(**OPTIONS)

@@ -7,6 +7,8 @@ from numba import njit
 _HALVINGS = 6  # tanh(a) is built from expm1(-2a / 2^6) by doubling
 _TERMS = 17  # Taylor terms of expm1 on [-0.625, 0]: truncation below 1e-18
 _SATURATION = 20.0  # tanh(20) is 1 to double precision
+# |w| >= _SURELY ws guarantees that the rounded w / ws is at least _SATURATION
+_SURELY = _SATURATION * (1.0 + 2.0**-50)
 
 
 @njit(inline="always", cache=True, error_model="numpy")
@@ -27,3 +29,11 @@ def tanh(x):
     for _ in range(_HALVINGS):
         e = e * (e + 2.0)
     return math.copysign(-e / (2.0 + e), x)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def saturated(w, ws):
+    """Whether ``tanh(w / ws)`` is exactly ``copysign(1, w)``: ``|w| >= 20 ws`` with a
+    margin of a few ulp, so that the rounded quotient reaches the saturation of
+    :func:`tanh` (False for NaN)."""
+    return abs(w) >= _SURELY * ws
