@@ -17,6 +17,10 @@ realization-step and a peak of 2 FMA units x the vector width (8 doubles with AV
 4 with AVX2) x 2 flops per cycle and core, at the clock /proc/cpuinfo gives.
 """
 
+# isort: off
+import tolstack as ts  # before numba: it sets numba's vectoriser and CPU options (__init__)
+
+# isort: on
 import os
 import subprocess
 import sys
@@ -28,7 +32,6 @@ import numba
 import numpy as np
 from scipy import integrate
 
-import tolstack as ts
 from tolstack.simulate import _initial_state, _steps
 from tolstack.studyfile import load_study
 

@@ -143,46 +143,14 @@ def _workspace(stages, x0, params, lo, n_harmonics):
     return W
 
 
-@njit(**OPTIONS)
-def _deflections(stages, W):
-    """Mesh deflections ``delta`` into the first ``n`` rows of ``aux`` and their rates
-    into ``rate``."""
-    ns = len(stages)
-    X, P = _rows(ns), _parameters(ns)
-    v = X.stage_input + _dof(ns)
-    for s in range(ns):
-        tp, yp = 2 * s + 1, _rotations(ns) + 2 * s
-        for ln in range(LANES):
-            rb_p, rb_w = W[_at(X.p + P.rb + 2 * s, ln)], W[_at(X.p + P.rb + 2 * s + 1, ln)]
-            W[_at(X.aux + s, ln)] = (
-                rb_p * W[_at(X.stage_input + tp, ln)]
-                - rb_w * W[_at(X.stage_input + tp + 1, ln)]
-                - W[_at(X.stage_input + yp, ln)]
-                + W[_at(X.stage_input + yp + 1, ln)]
-            )
-            W[_at(X.rate + s, ln)] = (
-                rb_p * W[_at(v + tp, ln)]
-                - rb_w * W[_at(v + tp + 1, ln)]
-                - W[_at(v + yp, ln)]
-                + W[_at(v + yp + 1, ln)]
-            )
-
-
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def _stiffness(stages, W, model, n_harmonics):
-    """Mesh stiffness [N/m] of every mesh into ``stiff`` at the mesh phase
-    ``z theta_pinion`` [rad] (docs/model.md §2): rectangular single/double contact wave, its
-    Fourier series, or the constant mean ``k_s + share (k_d - k_s)``."""
+    """Mesh stiffness [N/m] of every mesh into ``stiff`` for the models that do not
+    depend on the phase alone (docs/model.md §2): the constant mean ``k_s + share (k_d -
+    k_s)``, or that plus the Fourier series at the mesh phase ``z theta_pinion`` [rad];
+    :func:`rhs` takes the rectangular wave in its own loop."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
-    if model == L.MESH_RECTANGULAR:
-        for ln in range(LANES):
-            for s in range(ns):
-                phase = W[_at(X.p + P.zp + s, ln)] * W[_at(X.stage_input + 2 * s + 1, ln)]
-                k_s, k_d = W[_at(X.p + P.ks + s, ln)], W[_at(X.p + P.kd + s, ln)]
-                share = W[_at(X.p + P.share + s, ln)]
-                W[_at(X.stiff + s, ln)] = rectangular_stiffness(phase, k_s, k_d, share)
-        return
     for ln in range(LANES):
         for s in range(ns):
             k_s, k_d = W[_at(X.p + P.ks + s, ln)], W[_at(X.p + P.kd + s, ln)]
@@ -199,28 +167,7 @@ def _stiffness(stages, W, model, n_harmonics):
                 W[_at(X.stiff + s, ln)] = k
 
 
-@njit(**OPTIONS)
-def _forces(stages, W, model):
-    """Mesh forces into rows ``aux + n + s`` and contact states into ``aux + 2n + s``:
-    the dead zone or no backlash (:mod:`tolstack.kernel.mesh`)."""
-    ns = len(stages)
-    X, P = _rows(ns), _parameters(ns)
-    for s in range(ns):
-        if model == L.BACKLASH_DEAD_ZONE:
-            for ln in range(LANES):
-                delta, rate = W[_at(X.aux + s, ln)], W[_at(X.rate + s, ln)]
-                k, c = W[_at(X.stiff + s, ln)], W[_at(X.p + P.ct + s, ln)]
-                f, contact = dead_zone_force(delta, rate, k, c, W[_at(X.p + P.b + s, ln)])
-                W[_at(X.aux + ns + s, ln)], W[_at(X.aux + 2 * ns + s, ln)] = f, contact
-        else:
-            for ln in range(LANES):
-                delta, rate = W[_at(X.aux + s, ln)], W[_at(X.rate + s, ln)]
-                k, c = W[_at(X.stiff + s, ln)], W[_at(X.p + P.ct + s, ln)]
-                f, contact = linear_force(delta, rate, k, c)
-                W[_at(X.aux + ns + s, ln)], W[_at(X.aux + 2 * ns + s, ln)] = f, contact
-
-
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def rhs(
     stages,
     W,
@@ -240,27 +187,52 @@ def rhs(
     X, P = _rows(ns), _parameters(ns)
     rot, dof = _rotations(ns), _dof(ns)
     v = X.stage_input + dof
-    for i in range(dof):
-        for ln in range(LANES):
+    rectangular = mesh_model == L.MESH_RECTANGULAR
+    if not rectangular:
+        _stiffness(stages, W, mesh_model, n_harmonics)
+    dead_zone = backlash_model == L.BACKLASH_DEAD_ZONE
+    torque_motor = motor_mode == L.MOTOR_TORQUE
+    for ln in range(LANES):
+        for i in range(dof):
             W[_at(X.slope + i, ln)] = W[_at(v + i, ln)]
-    _deflections(stages, W)
-    _stiffness(stages, W, mesh_model, n_harmonics)
-    _forces(stages, W, backlash_model)
-    for j in range(ns + 1):
-        a = 2 * j
-        for ln in range(LANES):
+        for s in range(ns):
+            tp, yp = 2 * s + 1, rot + 2 * s  # the pinion's rotation and centre
+            rb_p, rb_w = W[_at(X.p + P.rb + 2 * s, ln)], W[_at(X.p + P.rb + 2 * s + 1, ln)]
+            delta = (
+                rb_p * W[_at(X.stage_input + tp, ln)]
+                - rb_w * W[_at(X.stage_input + tp + 1, ln)]
+                - W[_at(X.stage_input + yp, ln)]
+                + W[_at(X.stage_input + yp + 1, ln)]
+            )
+            rate = (
+                rb_p * W[_at(v + tp, ln)]
+                - rb_w * W[_at(v + tp + 1, ln)]
+                - W[_at(v + yp, ln)]
+                + W[_at(v + yp + 1, ln)]
+            )
+            if rectangular:
+                phase = W[_at(X.p + P.zp + s, ln)] * W[_at(X.stage_input + tp, ln)]
+                k_s, k_d = W[_at(X.p + P.ks + s, ln)], W[_at(X.p + P.kd + s, ln)]
+                share = W[_at(X.p + P.share + s, ln)]
+                W[_at(X.stiff + s, ln)] = rectangular_stiffness(phase, k_s, k_d, share)
+            k, c = W[_at(X.stiff + s, ln)], W[_at(X.p + P.ct + s, ln)]
+            if dead_zone:
+                f, contact = dead_zone_force(delta, rate, k, c, W[_at(X.p + P.b + s, ln)])
+            else:
+                f, contact = linear_force(delta, rate, k, c)
+            W[_at(X.aux + s, ln)], W[_at(X.rate + s, ln)] = delta, rate
+            W[_at(X.aux + ns + s, ln)], W[_at(X.aux + 2 * ns + s, ln)] = f, contact
+        for j in range(ns + 1):
+            a = 2 * j
             W[_at(X.torque + j, ln)] = W[_at(X.p + P.k + j, ln)] * (
                 W[_at(X.stage_input + a, ln)] - W[_at(X.stage_input + a + 1, ln)]
             ) + W[_at(X.p + P.c + j, ln)] * (W[_at(v + a, ln)] - W[_at(v + a + 1, ln)])
-    torque_motor = motor_mode == L.MOTOR_TORQUE
-    for ln in range(LANES):
         motor = (motor_torque - W[_at(X.torque, ln)] - W[_at(X.p + P.cv, ln)] * W[_at(v, ln)]) * W[
             _at(X.r, ln)
         ]
         W[_at(X.slope + dof, ln)] = motor if torque_motor else 0.0
-    for s in range(ns):
-        g = 2 * s + 1  # the pinion's rotation; the wheel's is g + 1
-        for ln in range(LANES):
+        for s in range(ns):
+            g = 2 * s + 1  # the pinion's rotation; the wheel's is g + 1
             f = W[_at(X.aux + ns + s, ln)]
             W[_at(X.slope + dof + g, ln)] = (
                 W[_at(X.torque + s, ln)]
@@ -272,15 +244,13 @@ def rhs(
                 + W[_at(X.p + P.rb + g, ln)] * f
                 - W[_at(X.p + P.cv + g + 1, ln)] * W[_at(v + g + 1, ln)]
             ) * W[_at(X.r + g + 1, ln)]
-    for ln in range(LANES):
         W[_at(X.slope + dof + rot - 1, ln)] = (
             W[_at(X.torque + ns, ln)]
             - load_torque
             - W[_at(X.p + P.cv + rot - 1, ln)] * W[_at(v + rot - 1, ln)]
         ) * W[_at(X.r + rot - 1, ln)]
-    for g in range(2 * ns):
-        sign = 1.0 if g % 2 == 0 else -1.0
-        for ln in range(LANES):
+        for g in range(2 * ns):
+            sign = 1.0 if g % 2 == 0 else -1.0
             W[_at(X.slope + dof + rot + g, ln)] = (
                 -W[_at(X.p + P.ky + g, ln)] * W[_at(X.stage_input + rot + g, ln)]
                 - W[_at(X.p + P.cy + g, ln)] * W[_at(v + rot + g, ln)]
@@ -291,7 +261,7 @@ def rhs(
             _coulomb(stages, W, i)
 
 
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def _coulomb(stages, W, i):
     """Subtract rotation ``i``'s Coulomb friction ``Tc tanh(w / w_s) / J`` from its
     acceleration; where every lane's speed saturates the tanh (almost every step of a
@@ -314,7 +284,7 @@ def _coulomb(stages, W, i):
         )
 
 
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def _stage(stages, W, h, weight, first):
     """After a stage: ``slope_sum += weight * slope`` (``slope_sum = slope`` for the
     first stage, whose weight is 1) and the next stage input ``stage_input = state +
@@ -326,7 +296,7 @@ def _stage(stages, W, h, weight, first):
         W[X.stage_input * LANES + j] = W[X.state * LANES + j] + h * k
 
 
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def _advance(stages, W, sixth):
     """``state += dt/6 (slope_sum + b_4 k_4)`` and ``stage_input = state`` for the next
     step."""
@@ -339,7 +309,7 @@ def _advance(stages, W, sixth):
         W[X.stage_input * LANES + j] = x
 
 
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def _rk4_step(
     stages,
     W,
@@ -508,7 +478,7 @@ def _row(stages, c):
     return X.aux + c - C.delta
 
 
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def _accumulate(stages, W, i):
     """Update the running metrics with the mesh state of step ``i`` (rows ``aux``)."""
     ns = len(stages)

@@ -3,7 +3,7 @@
 from numba import njit
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def adams_step(x, x0, h0, x1, h1):
     """Adams ``STEP(x, x0, h0, x1, h1)``: ``h0 + (h1 - h0) D^2 (3 - 2 D)``,
     ``D = (x - x0) / (x1 - x0)`` clipped to [0, 1]."""
@@ -15,7 +15,7 @@ def adams_step(x, x0, h0, x1, h1):
     return h0 + (h1 - h0) * d * d * (3.0 - 2.0 * d)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", cache=True, error_model="numpy")
 def step_sum(t, constant, steps):
     """``constant + sum_k STEP(t, *steps[k])``; ``steps`` shape (k, 4)."""
     total = constant
