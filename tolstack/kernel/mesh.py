@@ -6,6 +6,7 @@ import numpy as np
 from numba import njit
 
 TWO_PI = 2.0 * math.pi
+TURNS_PER_RADIAN = 1.0 / TWO_PI  # a product, not a division, in the hot loop
 
 
 @njit(cache=True, error_model="numpy")
@@ -36,7 +37,7 @@ def mean_stiffness(k_single, k_double, share):
 def rectangular_stiffness(phase, k_single, k_double, share):
     """Mesh stiffness [N/m] at mesh phase ``z_pinion * theta_pinion`` [rad]: ``k_double``
     on the first ``share`` (contact ratio - 1) of each mesh period, ``k_single`` after."""
-    u = phase / TWO_PI
+    u = phase * TURNS_PER_RADIAN
     u -= np.floor(u)
     return k_double if u < share else k_single
 
