@@ -102,9 +102,10 @@ def _rows(n):
     )
 
 
-# The classical RK4 tableau as data. Its only non-zero a_ij are a_21, a_32, a_43, equal
-# to the nodes c_2..c_4: stage s + 1 starts from STATE + RK4_A[s] dt k_s at t + RK4_A[s] dt.
-RK4_A = (0.5, 0.5, 1.0)
+# The classical RK4 tableau as data: the nodes c_1..c_4; its only non-zero a_ij are
+# a_21, a_32, a_43, equal to c_2..c_4, so that stage s + 1 is evaluated at
+# STATE + RK4_C[s + 1] dt k_s and t + RK4_C[s + 1] dt.
+RK4_C = (0.0, 0.5, 0.5, 1.0)
 RK4_B = (1.0, 2.0, 2.0, 1.0)  # the weights b_1..b_4 times 6
 
 
@@ -309,46 +310,6 @@ def _advance(stages, W, sixth):
         W[X.stage_input * LANES + j] = x
 
 
-@njit(inline="always", **OPTIONS)
-def _rk4_step(
-    stages,
-    W,
-    t,
-    dt,
-    mesh_model,
-    n_harmonics,
-    backlash_model,
-    motor_mode,
-    motor_const,
-    motor_steps,
-    load_const,
-    load_steps,
-    coulomb,
-):
-    """One classical RK4 step of ``dt`` [s] from ``t``, the first slope ``k_1`` being
-    already in rows ``slope`` (the right-hand side at the state, evaluated for the
-    outputs).
-
-    Stage ``s + 1`` is evaluated at ``state + RK4_A[s] dt k_s`` and ``t + RK4_A[s] dt``;
-    then ``state += dt/6 sum_s RK4_B[s] k_s``.
-    """
-    for s in range(3):
-        h = RK4_A[s] * dt
-        _stage(stages, W, h, RK4_B[s], s == 0)
-        rhs(
-            stages,
-            W,
-            step_sum(t + h, load_const, load_steps),
-            step_sum(t + h, motor_const, motor_steps),
-            mesh_model,
-            n_harmonics,
-            backlash_model,
-            motor_mode,
-            coulomb,
-        )
-    _advance(stages, W, dt / 6.0)
-
-
 @njit(**OPTIONS)
 def _chunk(
     stages,
@@ -386,39 +347,33 @@ def _chunk(
     for j in range(X.state_size * LANES):
         W[X.stage_input * LANES + j] = W[X.state * LANES + j]
     failed = np.zeros(LANES, dtype=np.int8)
+    # RK4 stage s of step i at t + RK4_C[s] dt; stage 0, at the state, also gives the
+    # step's outputs and metrics. One call of the right-hand side in the loop, which
+    # numba inlines once.
     for i in range(n_steps + 1):
         t = i * dt
-        rhs(
-            stages,
-            W,
-            step_sum(t, load_const, load_steps),
-            step_sum(t, motor_const, motor_steps),
-            mesh_model,
-            n_harmonics,
-            backlash_model,
-            motor_mode,
-            coulomb,
-        )
-        _accumulate(stages, W, i)
-        if i % every == 0:
-            _output(stages, W, failed, channels, out, lo, width, i // every)
-        if i == n_steps:
-            break
-        _rk4_step(
-            stages,
-            W,
-            t,
-            dt,
-            mesh_model,
-            n_harmonics,
-            backlash_model,
-            motor_mode,
-            motor_const,
-            motor_steps,
-            load_const,
-            load_steps,
-            coulomb,
-        )
+        for s in range(4):
+            rhs(
+                stages,
+                W,
+                step_sum(t + RK4_C[s] * dt, load_const, load_steps),
+                step_sum(t + RK4_C[s] * dt, motor_const, motor_steps),
+                mesh_model,
+                n_harmonics,
+                backlash_model,
+                motor_mode,
+                coulomb,
+            )
+            if s == 0:
+                _accumulate(stages, W, i)
+                if i % every == 0:
+                    _output(stages, W, failed, channels, out, lo, width, i // every)
+                if i == n_steps:
+                    break
+            if s < 3:
+                _stage(stages, W, RK4_C[s + 1] * dt, RK4_B[s], s == 0)
+            else:
+                _advance(stages, W, dt / 6.0)
     for ln in range(width):
         status[lo + ln] = failed[ln]
         if failed[ln]:
