@@ -4,7 +4,9 @@
  * rectangular mesh stiffness, dead-zone backlash, fixed motor (theta0'' = 0), load
  * torque as a sum of Adams STEP terms, shaft viscous and Coulomb friction on shafts
  * 1..5, bearing springs and dampers, mesh damping; classical RK4 at a fixed step,
- * keeping the load angle theta5 every `every` steps.
+ * keeping the load angle theta5 every `every` steps and, at every step's state, the
+ * kernel's running metrics of each mesh (peak and RMS deflection, contact losses and
+ * impacts, peak force), as tolstack's kernel does: the same work.
  *
  * Realizations run in blocks of LANES side by side, structure of arrays: every state,
  * stage and parameter of a block is a row of LANES doubles, and the innermost loops run
@@ -76,6 +78,7 @@
 #define P_CV0 40 /* viscous friction of shafts 0..5 at 40..45 [N m s/rad] */
 #define P_TC0 46 /* Coulomb friction of shafts 0..5 at 46..51 [N m] */
 #define P_WS 52  /* Coulomb smoothing speed [rad/s] */
+#define NMETRIC 10 /* per mesh: peak |delta|, RMS delta, losses, impacts, peak |F| */
 
 #define TWO_PI 6.283185307179586 /* 2 pi, the double Python's 2.0 * math.pi is */
 
@@ -87,6 +90,9 @@ typedef struct {
     double acc[NSTATE][LANES]; /* k1 + 2 k2 + 2 k3 + k4 */
     double p[NPARAM][LANES];   /* parameters */
     double inv[NDOF][LANES];   /* 1/J0..1/J5 (row 0 unused), 1/m1..1/m4 */
+    double mesh[6][LANES];     /* deflection, force, contact of meshes 1, 2 */
+    double prev[2][LANES];     /* contact of each mesh at the previous step */
+    double metric[NMETRIC][LANES];
     int coulomb[6];            /* shaft i (1..5) has Coulomb friction in some lane */
 } __attribute__((aligned(64))) block_t;
 
@@ -120,17 +126,21 @@ static inline double rectangular_stiffness(double phase, double k_single, double
     return u < share ? k_double : k_single;
 }
 
+/* Contact of the dead zone: +1 on the drive flank (delta > gap), -1 on the back flank
+ * (delta < -gap), 0 in the gap. */
+static inline double contact(double delta, double gap)
+{
+    return (delta > gap ? 1.0 : 0.0) - (delta < -gap ? 1.0 : 0.0);
+}
+
 /* Dead-zone mesh force [N]: k (max(delta - gap, 0) + min(delta + gap, 0)) plus
- * c ddelta while in contact (delta >= gap on the drive flank, delta <= -gap < 0 on the
- * back flank). Branch-free, so that the lane loop vectorises. */
+ * c ddelta while in contact. Branch-free, so that the lane loop vectorises. */
 static inline double dead_zone_force(double delta, double ddelta, double k, double c,
                                      double gap)
 {
-    const double drive = delta >= gap ? 1.0 : 0.0;
-    const double back = (delta <= -gap && delta < 0.0) ? 1.0 : 0.0;
     const double over = delta - gap, under = delta + gap;
     const double elastic = (over > 0.0 ? over : 0.0) + (under < 0.0 ? under : 0.0);
-    return k * elastic + c * ddelta * (drive + back);
+    return k * elastic + c * ddelta * fabs(contact(delta, gap));
 }
 
 /* dX/dt of the stage input (rows xs) into rows k; `load` is the load torque [N m]. */
@@ -162,6 +172,12 @@ static void rhs(block_t *restrict b, double load)
                                                 b->p[P_KD2][ln], b->p[P_SHARE2][ln]);
         const double f1 = dead_zone_force(d1, dd1, k1, b->p[P_CT1][ln], b->p[P_B1][ln]);
         const double f2 = dead_zone_force(d2, dd2, k2, b->p[P_CT2][ln], b->p[P_B2][ln]);
+        b->mesh[0][ln] = d1;
+        b->mesh[1][ln] = d2;
+        b->mesh[2][ln] = f1;
+        b->mesh[3][ln] = f2;
+        b->mesh[4][ln] = contact(d1, b->p[P_B1][ln]);
+        b->mesh[5][ln] = contact(d2, b->p[P_B2][ln]);
 
         /* shaft torques [N m]: input (0-1), intermediate (2-3), output (4-5) */
         const double t01 = b->p[P_K1][ln] * (th0 - th1) + b->p[P_C1][ln] * (w0 - w1);
@@ -210,6 +226,24 @@ static void rhs(block_t *restrict b, double load)
     }
 }
 
+/* The running metrics with the mesh state of step i (rows mesh, from the right-hand
+ * side at the step's state). */
+static void accumulate(block_t *restrict b, int64_t i)
+{
+    const double later = i > 0 ? 1.0 : 0.0;
+    for (int s = 0; s < 2; s++)
+        for (int ln = 0; ln < LANES; ln++) {
+            const double d = b->mesh[s][ln], f = b->mesh[2 + s][ln];
+            const double now = b->mesh[4 + s][ln], before = b->prev[s][ln];
+            b->metric[s][ln] = fmax(b->metric[s][ln], fabs(d));
+            b->metric[2 + s][ln] += d * d;
+            b->metric[8 + s][ln] = fmax(b->metric[8 + s][ln], fabs(f));
+            b->metric[4 + s][ln] += later * (before != 0.0 && now == 0.0 ? 1.0 : 0.0);
+            b->metric[6 + s][ln] += later * (before == 0.0 && now != 0.0 ? 1.0 : 0.0);
+            b->prev[s][ln] = now;
+        }
+}
+
 /* After a stage: acc = k (first stage, weight 0) or acc += weight k, and the next stage
  * input xs = x + h k. */
 static void stage(block_t *restrict b, double h, double weight)
@@ -244,9 +278,9 @@ static void advance(block_t *restrict b, double sixth)
  * repeat it, so that every lane loop has LANES iterations. */
 static void run_block(int64_t lo, int64_t n, const double *x0, const double *params,
                       int64_t n_load, const double *load_steps, double dt, int64_t n_steps,
-                      int64_t every, double *out)
+                      int64_t every, double *out, double *metrics)
 {
-    block_t b;
+    block_t b = {0};
     const int64_t width = n - lo < LANES ? n - lo : LANES;
     const int64_t n_out = n_steps / every + 1;
     for (int ln = 0; ln < LANES; ln++) {
@@ -269,14 +303,15 @@ static void run_block(int64_t lo, int64_t n, const double *x0, const double *par
 
     const double half = 0.5 * dt, sixth = dt / 6.0;
     for (int64_t i = 0;; i++) {
+        const double t = i * dt;
+        rhs(&b, step_sum(t, n_load, load_steps));
+        accumulate(&b, i);
         if (i % every == 0)
             for (int64_t ln = 0; ln < width; ln++)
                 out[(lo + ln) * n_out + i / every] = b.x[TH5][ln];
         if (i == n_steps)
             break;
-        const double t = i * dt;
         const double load_half = step_sum(t + half, n_load, load_steps);
-        rhs(&b, step_sum(t, n_load, load_steps));
         stage(&b, half, 0.0);
         rhs(&b, load_half);
         stage(&b, half, 2.0);
@@ -285,6 +320,10 @@ static void run_block(int64_t lo, int64_t n, const double *x0, const double *par
         rhs(&b, step_sum(t + dt, n_load, load_steps));
         advance(&b, sixth);
     }
+    for (int64_t ln = 0; ln < width; ln++)
+        for (int k = 0; k < NMETRIC; k++)
+            metrics[(lo + ln) * NMETRIC + k] =
+                k == 2 || k == 3 ? sqrt(b.metric[k][ln] / (n_steps + 1)) : b.metric[k][ln];
 }
 
 /* Integrate n realizations over n_steps RK4 steps of dt [s].
@@ -292,13 +331,17 @@ static void run_block(int64_t lo, int64_t n, const double *x0, const double *par
  * x0 (n, NSTATE) initial states, params (n, NPARAM) parameters (SI units), load_steps
  * (n_load, 4) Adams STEP terms (t0 [s], h0 [N m], t1 [s], h1 [N m]) of the load torque,
  * all row-major float64; out (n, n_steps / every + 1) receives the load angle theta5
- * [rad] every `every` steps, from step 0. `threads` OpenMP threads share the blocks. */
+ * [rad] every `every` steps, from step 0, and metrics (n, NMETRIC) the running metrics
+ * in the order of tolstack/kernel/layout.py's Metrics (peak |delta| [m], RMS delta [m],
+ * contact losses, impacts, peak |F| [N]; mesh 1 then 2 in each). `threads` OpenMP
+ * threads share the blocks. */
 void tolstack_integrate(int64_t n, const double *x0, const double *params, int64_t n_load,
                         const double *load_steps, double dt, int64_t n_steps, int64_t every,
-                        double *out, int threads)
+                        double *out, double *metrics, int threads)
 {
     const int64_t blocks = (n + LANES - 1) / LANES;
 #pragma omp parallel for num_threads(threads) schedule(static)
     for (int64_t c = 0; c < blocks; c++)
-        run_block(c * LANES, n, x0, params, n_load, load_steps, dt, n_steps, every, out);
+        run_block(c * LANES, n, x0, params, n_load, load_steps, dt, n_steps, every, out,
+                  metrics);
 }

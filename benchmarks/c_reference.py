@@ -94,6 +94,7 @@ def compile(flags=FLAGS):
         i64,
         i64,
         out,
+        out,
         ctypes.c_int,
     ]
     lib.tolstack_integrate.restype = None
@@ -108,7 +109,8 @@ def _gcc(command):
 
 
 def integrate(lib, x0, params, load_steps, dt, n_steps, every, out, threads=2):
-    """RK4 of every realization by the C version; ``out`` gets the load angle.
+    """RK4 of every realization by the C version; ``out`` gets the load angle, and the
+    kernel metrics are returned.
 
     Parameters
     ----------
@@ -127,6 +129,12 @@ def integrate(lib, x0, params, load_steps, dt, n_steps, every, out, threads=2):
         Load angle theta5 [rad], written in place.
     threads : int
         OpenMP threads over the blocks of realizations.
+
+    Returns
+    -------
+    ndarray, shape (n, NMETRIC)
+        The running metrics of each mesh in the order of ``layout.metrics(2)`` (peak
+        and RMS deflection [m], contact losses, impacts, peak force [N]).
     """
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     params = np.ascontiguousarray(params, dtype=np.float64)
@@ -137,9 +145,11 @@ def integrate(lib, x0, params, load_steps, dt, n_steps, every, out, threads=2):
     shape = (n, n_steps // every + 1)
     if out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError(f"out: must be a C-contiguous float64 array of shape {shape}.")
+    metrics = np.empty((n, L.NMETRIC))
     lib.tolstack_integrate(
-        n, x0, params, load_steps.shape[0], load_steps, dt, n_steps, every, out, threads
+        n, x0, params, load_steps.shape[0], load_steps, dt, n_steps, every, out, metrics, threads
     )
+    return metrics
 
 
 def agreement(lib, x0, params, load_steps, dt, n_steps, every, threads=2):

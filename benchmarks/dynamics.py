@@ -108,9 +108,13 @@ def solve_ivp_rate(dt):
 
 
 def versus_c(n, repeats=3):
-    """``(tolstack rate, C rate, median of the per-repeat ratios, C description)``,
-    timed back to back in this process; None when gcc is missing."""
+    """``(tolstack rate, C rate, median of the per-repeat ratios, C description,
+    agreement)``, timed back to back in this process; None when gcc is missing.
+    ``agreement``: the largest relative difference between the two of the load angle
+    and of each kernel metric (both compute the metrics at every step)."""
     import c_reference
+
+    from tolstack.simulate import kernel_metrics
 
     lib = c_reference.compile()
     if lib is None:
@@ -126,14 +130,20 @@ def versus_c(n, repeats=3):
         ds = ts.simulate(train, exp, gaps, gap_position="drive", channels=("theta5",))
         mine = n * ds.attrs["steps"] / (time.perf_counter() - start)
         start = time.perf_counter()
-        c_reference.integrate(lib, x0, params, load, dt, steps, every, out, numba.get_num_threads())
+        threads = numba.get_num_threads()
+        metrics = c_reference.integrate(lib, x0, params, load, dt, steps, every, out, threads)
         rates.append((mine, n * steps / (time.perf_counter() - start)))
     ratios = sorted(a / b for a, b in rates)
+    pairs = [(ds.theta5.values, out)] + [
+        (ds[name].values, metrics[:, k]) for name, (k, _, _) in kernel_metrics(2).items()
+    ]
+    agreement = max(np.abs(a - b).max() / max(np.abs(a).max(), 1.0e-300) for a, b in pairs)
     return (
         np.median([a for a, _ in rates]),
         np.median([b for _, b in rates]),
         ratios[1],
         lib.description,
+        agreement,
     )
 
 
@@ -285,10 +295,11 @@ def main():
     )
     compared = versus_c(REALIZATIONS)
     if compared is not None:
-        mine, c_rate, ratio, description = compared
+        mine, c_rate, ratio, description, agreement = compared
         print(
             f"  vs hand-written C    {c_rate / 1e6:8.2f} M realization-steps/s ({description}); "
-            f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3, back to back)"
+            f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3, back to "
+            f"back); load angle and metrics agree to {agreement:.1e} (relative)"
         )
     n_rate, two_rate, ratio, identical = versus_two_stage(REALIZATIONS)
     print(

@@ -45,7 +45,7 @@ def two_stage_names():
     }
     for prefix, (first, base, count) in blocks.items():
         names |= {f"{prefix}{base + i}": first + i for i in range(count)}
-    names |= {"WS": P.ws, "NPARAM": P.size}
+    names |= {"WS": P.ws, "NPARAM": P.size, "NMETRIC": layout.metrics(2).size}
     return namedtuple("TwoStage", names)(**names)
 
 

@@ -56,7 +56,8 @@ _state_size = njit(inline="always", **OPTIONS)(L.state_size)
 
 Rows = namedtuple(
     "Rows",
-    "state stage_input slope slope_sum aux p r metric prev rate stiff torque fourier state_size",
+    "state stage_input slope slope_sum aux p r metric prev rate stiff torque friction fourier "
+    "state_size",
 )
 
 
@@ -67,8 +68,9 @@ def _rows(n):
     k); the weighted sum of the stages' slopes so far; per stage the mesh deflection,
     force and contact of the stage (``aux``, 3n rows); the parameters; the reciprocal
     inertias and masses; the running metrics; per stage the contact at the previous
-    step, the deflection rate and the mesh stiffness; per shaft its torque; the
-    Fourier coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows from
+    step, the deflection rate and the mesh stiffness; per shaft its torque; per
+    rotation the smoothed sign ``tanh(w / w_s)`` of its speed; the Fourier
+    coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows from
     ``fourier``); ``state_size`` is the state's length, ``8n + 4``."""
     x = _state_size(n)
     state = 0
@@ -83,7 +85,8 @@ def _rows(n):
     rate = prev + n
     stiff = rate + n
     torque = stiff + n
-    fourier = torque + n + 1
+    friction = torque + n + 1
+    fourier = friction + _rotations(n)
     return Rows(
         state,
         stage_input,
@@ -97,6 +100,7 @@ def _rows(n):
         rate,
         stiff,
         torque,
+        friction,
         fourier,
         x,
     )
@@ -193,6 +197,10 @@ def rhs(
         _stiffness(stages, W, mesh_model, n_harmonics)
     dead_zone = backlash_model == L.BACKLASH_DEAD_ZONE
     torque_motor = motor_mode == L.MOTOR_TORQUE
+    # the friction's tanh first: its long dependency chain then overlaps the loop below
+    for i in range(rot):
+        if coulomb[i]:
+            _smoothed_sign(stages, W, i)
     for ln in range(LANES):
         for i in range(dof):
             W[_at(X.slope + i, ln)] = W[_at(v + i, ln)]
@@ -259,30 +267,30 @@ def rhs(
             ) * W[_at(X.r + rot + g, ln)]
     for i in range(rot):
         if coulomb[i]:
-            _coulomb(stages, W, i)
+            for ln in range(LANES):
+                W[_at(X.slope + dof + i, ln)] -= (
+                    W[_at(X.p + P.tc + i, ln)] * W[_at(X.friction + i, ln)] * W[_at(X.r + i, ln)]
+                )
 
 
 @njit(inline="always", **OPTIONS)
-def _coulomb(stages, W, i):
-    """Subtract rotation ``i``'s Coulomb friction ``Tc tanh(w / w_s) / J`` from its
-    acceleration; where every lane's speed saturates the tanh (almost every step of a
-    turning shaft), as ``Tc sign(w) / J``, the same numbers without the series."""
+def _smoothed_sign(stages, W, i):
+    """``tanh(w / w_s)`` of rotation ``i``'s speed into its ``friction`` row, the
+    shape of its Coulomb friction ``Tc tanh(w / w_s)``; where every lane's speed
+    saturates the tanh (almost every step of a turning shaft), ``sign(w)``, the same
+    numbers without the series."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
-    v, a = X.stage_input + _dof(ns) + i, X.slope + _dof(ns) + i
+    v = X.stage_input + _dof(ns) + i
     unsaturated = 0
     for ln in range(LANES):
         unsaturated += 0 if saturated(W[_at(v, ln)], W[_at(X.p + P.ws, ln)]) else 1
     if unsaturated == 0:
         for ln in range(LANES):
-            sign = math.copysign(1.0, W[_at(v, ln)])
-            W[_at(a, ln)] -= W[_at(X.p + P.tc + i, ln)] * sign * W[_at(X.r + i, ln)]
+            W[_at(X.friction + i, ln)] = math.copysign(1.0, W[_at(v, ln)])
         return
     for ln in range(LANES):
-        w = W[_at(v, ln)]
-        W[_at(a, ln)] -= (
-            W[_at(X.p + P.tc + i, ln)] * tanh(w / W[_at(X.p + P.ws, ln)]) * W[_at(X.r + i, ln)]
-        )
+        W[_at(X.friction + i, ln)] = tanh(W[_at(v, ln)] / W[_at(X.p + P.ws, ln)])
 
 
 @njit(inline="always", **OPTIONS)
