@@ -109,9 +109,12 @@ def solve_ivp_rate(dt):
 
 def versus_c(n, repeats=3):
     """``(tolstack rate, C rate, median of the per-repeat ratios, C description,
-    agreement)``, timed back to back in this process; None when gcc is missing.
+    agreement, counts)``, timed back to back in this process; None when gcc is missing.
     ``agreement``: the largest relative difference between the two of the load angle
-    and of each kernel metric (both compute the metrics at every step)."""
+    and of each continuous kernel metric (both compute the metrics at every step);
+    ``counts``: how many realizations differ in a contact-loss or impact count, and by
+    at most how many events (the C side's fast-math moves a deflection that starts
+    exactly at the gap's edge by an ulp, which can count one event more)."""
     import c_reference
 
     from tolstack.simulate import kernel_metrics
@@ -134,16 +137,21 @@ def versus_c(n, repeats=3):
         metrics = c_reference.integrate(lib, x0, params, load, dt, steps, every, out, threads)
         rates.append((mine, n * steps / (time.perf_counter() - start)))
     ratios = sorted(a / b for a, b in rates)
-    pairs = [(ds.theta5.values, out)] + [
-        (ds[name].values, metrics[:, k]) for name, (k, _, _) in kernel_metrics(2).items()
-    ]
-    agreement = max(np.abs(a - b).max() / max(np.abs(a).max(), 1.0e-300) for a, b in pairs)
+    named = {
+        name: (ds[name].values, metrics[:, k]) for name, (k, _, _) in kernel_metrics(2).items()
+    }
+    events = [name for name in named if name.startswith(("contact_losses", "impacts"))]
+    pairs = [(ds.theta5.values, out)] + [v for name, v in named.items() if name not in events]
+    agreement = max(np.abs(a - b).max() / np.abs(a).max() for a, b in pairs)
+    apart = np.abs([named[name][0] - named[name][1] for name in events])
+    counts = (np.count_nonzero(apart.max(axis=0)), int(apart.max()))
     return (
         np.median([a for a, _ in rates]),
         np.median([b for _, b in rates]),
         ratios[1],
         lib.description,
         agreement,
+        counts,
     )
 
 
@@ -295,11 +303,12 @@ def main():
     )
     compared = versus_c(REALIZATIONS)
     if compared is not None:
-        mine, c_rate, ratio, description, agreement = compared
+        mine, c_rate, ratio, description, agreement, counts = compared
         print(
             f"  vs hand-written C    {c_rate / 1e6:8.2f} M realization-steps/s ({description}); "
             f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3, back to "
-            f"back); load angle and metrics agree to {agreement:.1e} (relative)"
+            f"back); load angle and metrics agree to {agreement:.1e} relative, event counts "
+            f"differ in {counts[0]} of {REALIZATIONS} realizations, by at most {counts[1]}"
         )
     n_rate, two_rate, ratio, identical = versus_two_stage(REALIZATIONS)
     print(
