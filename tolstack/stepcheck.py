@@ -30,7 +30,10 @@ realizations at the first candidate and at half of it when it passes, and stops 
 first that does. The picked realizations fill at most one chunk of ``LANES`` that the
 kernel runs side by side, so a check run costs the wall time of one chunk (on one
 thread), whatever the number picked: the check of an experiment costs three of its
-chunks at the candidate when the first passes.
+chunks at the candidate when the first passes. The runs the checks need next (of every
+experiment) run side by side, one a thread and the longest first, when numba's
+threading layer takes calls from several threads at once (``omp``, ``tbb``; one at a
+time under ``workqueue``).
 """
 
 from __future__ import annotations
@@ -38,8 +41,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -161,18 +166,37 @@ def auto_step(
 
 def auto_steps(cases, tolerance: float = TOLERANCE) -> list:
     """:func:`auto_step` of several experiments, one :class:`StepCheck` each; ``cases``
-    are ``(train, experiment, half_gaps, gap_position)``."""
-    found = []
-    for case in cases:
-        started = time.perf_counter()
-        c = _Check(*case, tolerance)
-        while not c.done:
-            for k in c.needed():
-                if k not in c.runs:
-                    c.runs[k] = _measure(*c.job(k))
-            c.evaluate()
-        found.append(c.result(round(time.perf_counter() - started, 3)))
-    return found
+    are ``(train, experiment, half_gaps, gap_position)``. Each check's ``seconds`` is
+    the wall time from the start until its last run finished (the runs of all the
+    experiments share the threads)."""
+    started = time.perf_counter()
+    checks = [_Check(*case, tolerance) for case in cases]
+    seconds = [0.0] * len(checks)
+    with ThreadPoolExecutor(max_workers=_workers()) as pool:
+        while not all(c.done for c in checks):
+            jobs = [(i, k) for i, c in enumerate(checks) for k in c.needed() if k not in c.runs]
+            jobs.sort(key=lambda job: -checks[job[0]].cost(job[1]))
+            futures = {job: pool.submit(_one_thread, checks[job[0]].job(job[1])) for job in jobs}
+            for (i, k), future in futures.items():
+                checks[i].runs[k] = future.result()
+                seconds[i] = time.perf_counter() - started
+            for c in checks:
+                c.evaluate()
+    return [c.result(round(t, 3)) for c, t in zip(checks, seconds, strict=True)]
+
+
+def _workers() -> int:
+    """Threads for the check's runs: one a run (each is one chunk, one thread's work)
+    when the threading layer is safe for calls from several threads, else 1."""
+    numba.get_num_threads()  # starts the threading layer, so that it can be named
+    return numba.get_num_threads() if numba.threading_layer() in ("omp", "tbb") else 1
+
+
+def _one_thread(job: tuple):
+    """:func:`_measure` of ``job`` with numba's threads of this thread set to one (its
+    run is one chunk; the other threads run the other runs)."""
+    numba.set_num_threads(1)
+    return _measure(*job)
 
 
 class _Check:
@@ -202,6 +226,10 @@ class _Check:
 
     def needed(self) -> tuple:
         return () if self.done else (self.k, 2 * self.k)
+
+    def cost(self, k: int) -> float:
+        """Realization-steps of the run at ``output_dt / k``, to run the longest first."""
+        return self.experiment.duration / self.experiment.output_dt * k
 
     def job(self, k: int) -> tuple:
         return (*self.inputs, self.experiment.output_dt / k, list(self.units))

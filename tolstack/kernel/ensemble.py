@@ -463,7 +463,7 @@ def _accumulate(stages, W, i):
             W[_at(X.prev + s, ln)] = now
 
 
-@njit(parallel=True, **OPTIONS)
+@njit(parallel=True, nogil=True, **OPTIONS)
 def integrate(
     stages,
     x0,
