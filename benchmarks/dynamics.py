@@ -11,10 +11,11 @@ peak shows that memory does not grow with the steps).
 
 Against the hand-written C version (``c_kernel.c`` through ``c_reference.py``, gcc
 ``-O3 -march=native -ffast-math``, OpenMP over the same threads) when gcc is present:
-the two are timed back to back, three times, and the median of the three ratios is
-printed. The fraction of the machine's FP64 peak takes ``FLOPS_PER_STEP`` flops per
-realization-step and a peak of 2 FMA units x the vector width (8 doubles with AVX-512,
-4 with AVX2) x 2 flops per cycle and core, at the clock /proc/cpuinfo gives.
+three rounds, each timing both back to back (each side's best of 3 calls), and the
+median of the three rounds' ratios is printed. The fraction of the machine's FP64 peak
+takes ``FLOPS_PER_STEP`` flops per realization-step and a peak of 2 FMA units x the
+vector width (8 doubles with AVX-512, 4 with AVX2) x 2 flops per cycle and core, at the
+clock /proc/cpuinfo gives.
 """
 
 # isort: off
@@ -40,8 +41,9 @@ from plain_kernel import L
 
 REALIZATIONS = 512
 # flops of one RK4 step of one realization on this problem, counted from the kernel's
-# source (issue 15: about 970, 28 % of them in the arithmetic tanh, 16 divisions)
-FLOPS_PER_STEP = 970
+# source: issue 15 counted about 970, 28 % of them in the arithmetic tanh; on this
+# problem every shaft turns, so the kernel takes sign(w) instead of the tanh series
+FLOPS_PER_STEP = 700
 PULSE = dict(off=(0.02, 0.021), duration=0.05, output_dt=1e-3)  # s: released inside the run
 GAP = 20e-6  # m
 
@@ -108,7 +110,7 @@ def solve_ivp_rate(dt):
 
 
 def versus_c(n, repeats=3):
-    """``(tolstack rate, C rate, median of the per-repeat ratios, C description,
+    """``(tolstack rate, C rate, median of the per-round ratios, C description,
     agreement, counts)``, timed back to back in this process; None when gcc is missing.
     ``agreement``: the largest relative difference between the two of the load angle
     and of each continuous kernel metric (both compute the metrics at every step);
@@ -127,15 +129,16 @@ def versus_c(n, repeats=3):
     out = np.empty((n, steps // every + 1))
     c_reference.integrate(lib, x0[:2], params[:2], load, dt, every, every, np.empty((2, 2)))
     ts.simulate(train, exp, gaps[:2], gap_position="drive", channels=())
+    threads = numba.get_num_threads()
     rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        ds = ts.simulate(train, exp, gaps, gap_position="drive", channels=("theta5",))
-        mine = n * ds.attrs["steps"] / (time.perf_counter() - start)
-        start = time.perf_counter()
-        threads = numba.get_num_threads()
-        metrics = c_reference.integrate(lib, x0, params, load, dt, steps, every, out, threads)
-        rates.append((mine, n * steps / (time.perf_counter() - start)))
+    for _ in range(repeats):  # a round: each side's best of 3 calls, one side after the other
+        seconds, ds = _best(
+            lambda: ts.simulate(train, exp, gaps, gap_position="drive", channels=("theta5",))
+        )
+        c_seconds, metrics = _best(
+            lambda: c_reference.integrate(lib, x0, params, load, dt, steps, every, out, threads)
+        )
+        rates.append((n * ds.attrs["steps"] / seconds, n * steps / c_seconds))
     ratios = sorted(a / b for a, b in rates)
     named = {
         name: (ds[name].values, metrics[:, k]) for name, (k, _, _) in kernel_metrics(2).items()
@@ -306,9 +309,10 @@ def main():
         mine, c_rate, ratio, description, agreement, counts = compared
         print(
             f"  vs hand-written C    {c_rate / 1e6:8.2f} M realization-steps/s ({description}); "
-            f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3, back to "
-            f"back); load angle and metrics agree to {agreement:.1e} relative, event counts "
-            f"differ in {counts[0]} of {REALIZATIONS} realizations, by at most {counts[1]}"
+            f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3 rounds "
+            f"back to back, each side's best of 3 calls); load angle and metrics agree to "
+            f"{agreement:.1e} relative, event counts differ in {counts[0]} of {REALIZATIONS} "
+            f"realizations, by at most {counts[1]}"
         )
     n_rate, two_rate, ratio, identical = versus_two_stage(REALIZATIONS)
     print(
