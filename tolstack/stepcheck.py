@@ -178,8 +178,8 @@ def auto_steps(cases, tolerance: float = TOLERANCE) -> list:
             jobs.sort(key=lambda job: -checks[job[0]].cost(job[1]))
             futures = {job: pool.submit(_one_thread, checks[job[0]].job(job[1])) for job in jobs}
             for (i, k), future in futures.items():
-                checks[i].runs[k] = future.result()
-                seconds[i] = time.perf_counter() - started
+                checks[i].runs[k], finished = future.result()
+                seconds[i] = max(seconds[i], finished - started)
             for c in checks:
                 c.evaluate()
     return [c.result(round(t, 3)) for c, t in zip(checks, seconds, strict=True)]
@@ -194,9 +194,10 @@ def _workers() -> int:
 
 def _one_thread(job: tuple):
     """:func:`_measure` of ``job`` with numba's threads of this thread set to one (its
-    run is one chunk; the other threads run the other runs)."""
+    run is one chunk; the other threads run the other runs), and when it finished
+    (``time.perf_counter``)."""
     numba.set_num_threads(1)
-    return _measure(*job)
+    return _measure(*job), time.perf_counter()
 
 
 class _Check:
