@@ -25,6 +25,11 @@ because every access is to one array at constant distances, LLVM proves them
 independent and vectorises them without run-time alias checks. Every lane sees the
 same floating-point operations whatever its position in the chunk or the thread that
 runs it: results are bit-identical for any thread count or order of realizations.
+
+Everything a step runs is inlined into the chunk's time loop (``inline="always"``), the
+right-hand side at its one call site: a numba call that takes the workspace array
+increments and decrements its reference count, two atomic operations, and such calls
+once per RK stage had cost half the kernel's speed (README, Performance).
 """
 
 import math
