@@ -134,13 +134,14 @@ static inline double contact(double delta, double gap)
 }
 
 /* Dead-zone mesh force [N]: k (max(delta - gap, 0) + min(delta + gap, 0)) plus
- * c ddelta while in contact. Branch-free, so that the lane loop vectorises. */
+ * c ddelta while in contact (`touching`, the contact above). Branch-free, so that the
+ * lane loop vectorises. */
 static inline double dead_zone_force(double delta, double ddelta, double k, double c,
-                                     double gap)
+                                     double gap, double touching)
 {
     const double over = delta - gap, under = delta + gap;
     const double elastic = (over > 0.0 ? over : 0.0) + (under < 0.0 ? under : 0.0);
-    return k * elastic + c * ddelta * fabs(contact(delta, gap));
+    return k * elastic + c * ddelta * fabs(touching);
 }
 
 /* dX/dt of the stage input (rows xs) into rows k; `load` is the load torque [N m]. */
@@ -170,14 +171,15 @@ static void rhs(block_t *restrict b, double load)
                                                 b->p[P_KD1][ln], b->p[P_SHARE1][ln]);
         const double k2 = rectangular_stiffness(b->p[P_ZP2][ln] * th3, b->p[P_KS2][ln],
                                                 b->p[P_KD2][ln], b->p[P_SHARE2][ln]);
-        const double f1 = dead_zone_force(d1, dd1, k1, b->p[P_CT1][ln], b->p[P_B1][ln]);
-        const double f2 = dead_zone_force(d2, dd2, k2, b->p[P_CT2][ln], b->p[P_B2][ln]);
+        const double c1 = contact(d1, b->p[P_B1][ln]), c2 = contact(d2, b->p[P_B2][ln]);
+        const double f1 = dead_zone_force(d1, dd1, k1, b->p[P_CT1][ln], b->p[P_B1][ln], c1);
+        const double f2 = dead_zone_force(d2, dd2, k2, b->p[P_CT2][ln], b->p[P_B2][ln], c2);
         b->mesh[0][ln] = d1;
         b->mesh[1][ln] = d2;
         b->mesh[2][ln] = f1;
         b->mesh[3][ln] = f2;
-        b->mesh[4][ln] = contact(d1, b->p[P_B1][ln]);
-        b->mesh[5][ln] = contact(d2, b->p[P_B2][ln]);
+        b->mesh[4][ln] = c1;
+        b->mesh[5][ln] = c2;
 
         /* shaft torques [N m]: input (0-1), intermediate (2-3), output (4-5) */
         const double t01 = b->p[P_K1][ln] * (th0 - th1) + b->p[P_C1][ln] * (w0 - w1);

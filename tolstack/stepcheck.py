@@ -188,8 +188,8 @@ def auto_steps(cases, tolerance: float = TOLERANCE) -> list:
 def _workers() -> int:
     """Threads for the check's runs: one a run (each is one chunk, one thread's work)
     when the threading layer is safe for calls from several threads, else 1."""
-    numba.get_num_threads()  # starts the threading layer, so that it can be named
-    return numba.get_num_threads() if numba.threading_layer() in ("omp", "tbb") else 1
+    threads = numba.get_num_threads()  # also starts the threading layer, to be named
+    return threads if numba.threading_layer() in ("omp", "tbb") else 1
 
 
 def _one_thread(job: tuple):
@@ -229,7 +229,8 @@ class _Check:
         return () if self.done else (self.k, 2 * self.k)
 
     def cost(self, k: int) -> float:
-        """Realization-steps of the run at ``output_dt / k``, to run the longest first."""
+        """Steps of the run at ``output_dt / k`` (every check runs as many
+        realizations), to run the longest first."""
         return self.experiment.duration / self.experiment.output_dt * k
 
     def job(self, k: int) -> tuple:

@@ -73,7 +73,8 @@ def _rows(n):
     k); the weighted sum of the stages' slopes so far; per stage the mesh deflection,
     force and contact of the stage (``aux``, 3n rows); the parameters; the reciprocal
     inertias and masses; the running metrics; per stage the contact at the previous
-    step, the deflection rate and the mesh stiffness; per shaft its torque; per
+    step, the deflection rate and the mesh stiffness (of the constant and Fourier
+    models); per shaft its torque; per
     rotation the smoothed sign ``tanh(w / w_s)`` of its speed; the Fourier
     coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows from
     ``fourier``); ``state_size`` is the state's length, ``8n + 4``."""
@@ -155,10 +156,10 @@ def _workspace(stages, x0, params, lo, n_harmonics):
 
 @njit(inline="always", **OPTIONS)
 def _stiffness(stages, W, model, n_harmonics):
-    """Mesh stiffness [N/m] of every mesh into ``stiff`` for the models that do not
-    depend on the phase alone (docs/model.md §2): the constant mean ``k_s + share (k_d -
-    k_s)``, or that plus the Fourier series at the mesh phase ``z theta_pinion`` [rad];
-    :func:`rhs` takes the rectangular wave in its own loop."""
+    """Mesh stiffness [N/m] of every mesh into ``stiff`` for the constant and Fourier
+    models (docs/model.md §2): the mean ``k_s + share (k_d - k_s)``, plus for the
+    Fourier model its series at the mesh phase ``z theta_pinion`` [rad]; :func:`rhs`
+    takes the rectangular wave in its own loop."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     for ln in range(LANES):
@@ -227,9 +228,10 @@ def rhs(
             if rectangular:
                 phase = W[_at(X.p + P.zp + s, ln)] * W[_at(X.stage_input + tp, ln)]
                 k_s, k_d = W[_at(X.p + P.ks + s, ln)], W[_at(X.p + P.kd + s, ln)]
-                share = W[_at(X.p + P.share + s, ln)]
-                W[_at(X.stiff + s, ln)] = rectangular_stiffness(phase, k_s, k_d, share)
-            k, c = W[_at(X.stiff + s, ln)], W[_at(X.p + P.ct + s, ln)]
+                k = rectangular_stiffness(phase, k_s, k_d, W[_at(X.p + P.share + s, ln)])
+            else:
+                k = W[_at(X.stiff + s, ln)]
+            c = W[_at(X.p + P.ct + s, ln)]
             if dead_zone:
                 f, contact = dead_zone_force(delta, rate, k, c, W[_at(X.p + P.b + s, ln)])
             else:
