@@ -535,6 +535,8 @@ def test_auto_step_agrees_with_a_much_finer_run():
     assert strict.dt == pytest.approx(first / 2**CANDIDATES, rel=1e-12)  # the finest run
     with pytest.raises(ValueError, match="`dt` = 'fast': must be a step in seconds or 'auto'"):
         ts.simulate(train, exp, gaps, dt="fast")
+    with pytest.raises(ValueError, match="`dt` = True: must be a number"):
+        ts.simulate(train, exp, gaps, dt=True)
 
 
 def test_the_checked_realizations_span_the_gaps():

@@ -42,6 +42,7 @@ def tails_chain():
         (lambda: stage(module=0.0), r"`module` = 0.0: must be > 0"),
         (lambda: stage(module=-1), r"`module` = -1: must be > 0"),
         (lambda: stage(module=math.nan), r"`module` = nan: must be finite"),
+        (lambda: stage(module=True), r"`module` = True: must be a number"),
         (lambda: stage(teeth=(0, 90)), r"`teeth\[0\]` = 0: must be >= 1"),
         (lambda: stage(teeth=(18, 90.5)), r"`teeth\[1\]` = 90.5: must be a whole number"),
         (lambda: stage(pressure_angle=45.0), r"`pressure_angle` = 45.0: must lie in \(0, 45\)"),

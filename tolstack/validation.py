@@ -16,7 +16,10 @@ def _fail(field: str, value, rule: str):
 
 
 def finite(field: str, value) -> float:
-    """Return ``value`` as a float, refusing NaN, infinities and non-numbers."""
+    """Return ``value`` as a float, refusing NaN, infinities and non-numbers (a bool
+    included: ``True`` is not a step or a torque)."""
+    if isinstance(value, (bool, np.bool_)):
+        _fail(field, value, "must be a number")
     try:
         x = float(value)
     except (TypeError, ValueError):
