@@ -251,7 +251,7 @@ def startup_times():
     compile) and again with the cache it left."""
     code = (
         "import time; t = time.perf_counter(); import numpy as np, tolstack as ts; "
-        "ts.simulate(ts.reference_drive(), ts.TorquePulse(duration=1e-3, output_dt=1e-3), "
+        "ts.simulate(ts.reference_drive(), ts.Experiment(duration=1e-3, output_dt=1e-3), "
         "np.zeros((1, 2)), channels=()); print(time.perf_counter() - t)"
     )
     with tempfile.TemporaryDirectory() as cache:

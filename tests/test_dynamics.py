@@ -256,7 +256,7 @@ def test_unstable_dt_is_refused_with_the_limit():
     limit = train.stability_limit()
     with pytest.raises(ValueError, match=r"`dt` = .*stability limit 7\.56\de-06 s"):
         ts.simulate(
-            train, ts.TorquePulse(duration=0.01, output_dt=1e-3), np.zeros((1, 2)), dt=1.5 * limit
+            train, ts.Experiment(duration=0.01, output_dt=1e-3), np.zeros((1, 2)), dt=1.5 * limit
         )
     assert train.stable_dt() <= 0.5 * limit
 
@@ -537,6 +537,17 @@ def test_auto_step_agrees_with_a_much_finer_run():
         ts.simulate(train, exp, gaps, dt="fast")
     with pytest.raises(ValueError, match="`dt` = True: must be a number"):
         ts.simulate(train, exp, gaps, dt=True)
+    for bad, rule in ((0, "must lie in \\(0, 1\\)"), (math.nan, "must be finite")):
+        with pytest.raises(ValueError, match=f"`tolerance` = {bad}: {rule}"):
+            auto_step(train, short, gaps, tolerance=bad)
+    with pytest.raises(ValueError, match="`train` = 'x': must be a DriveTrain"):
+        auto_step("x", short, gaps)
+    from tolstack.stepcheck import failure
+
+    assert failure("pulse", check) is None
+    assert failure("pulse", strict.as_dict()).startswith(
+        "the step check of pulse found no step within 1e-12 of half of it"
+    )
 
 
 def test_the_checked_realizations_span_the_gaps():

@@ -300,6 +300,15 @@ def test_open_results_names_a_damaged_file(straight, other, copy):
         _ = open_results(copy).metrics
 
 
+def test_a_file_copied_over_another_of_the_same_study_is_refused(straight, copy):
+    # the same stamp (study digest) on both: only the index tells them apart
+    shutil.copy(copy / "samples.parquet", copy / "results.parquet")
+    with pytest.raises(FolderError, match=r"results.parquet: not a results.parquet \(indexed"):
+        _ = open_results(copy).metrics
+    with pytest.raises(ValueError, match=r"`experiment` = 'nope': must be one of 'pulse'"):
+        open_results(straight.out).table("nope")
+
+
 def test_every_file_carries_the_digest_and_its_realizations(straight):
     digest = load_study(straight.path).digest
     stamp = json.loads(pq.read_schema(straight.out / f"{SECOND}.parquet").metadata[b"tolstack"])

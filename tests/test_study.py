@@ -205,6 +205,28 @@ def test_an_auto_step_is_checked_recorded_and_run(tmp_path):
     assert "read them as depending on the step" in text
 
 
+def test_a_given_step_beyond_the_stiffest_sampled_row_names_run_step(tmp_path):
+    # the file's check uses the nominal drive; the sampled rows are up to 10 % stiffer
+    stiffer = TINY.format(chunk=5, duration=0.02).replace(
+        "[inputs.mesh_stiffness_double.stage2]\nupper = 10\nlower = -10",
+        "[inputs.mesh_stiffness_double.stage2]\nupper = 60\nlower = 50",
+    )
+    (tmp_path / "stiff.toml").write_text(stiffer)
+    study = load_study(tmp_path / "stiff.toml")
+    nominal = study.train.stability_limit()
+    stiffest = study.train_for(study.samples()).stability_limit()
+    assert stiffest < 0.99 * nominal
+    step = 0.5 * (nominal + stiffest)
+    text = stiffer.replace("chunk = 5", f"chunk = 5\nstep = {step!r}")
+    (tmp_path / "stiff.toml").write_text(text)
+    with pytest.raises(
+        ValueError,
+        match=r"stiff.toml: `run.step` = .*: must be <= the RK4 "
+        r"stability limit .*, here that of the stiffest sampled realization",
+    ):
+        run(tmp_path / "stiff.toml", tmp_path / "out")
+
+
 def test_a_changed_study_file_is_not_mixed_into_old_results(tmp_path):
     run(write(tmp_path, chunk=5), tmp_path / "out")
     with pytest.raises(FolderError, match="different study file"):

@@ -7,6 +7,8 @@ import pytest
 import tolstack as ts
 
 D = ts.Deviation
+PULSE = ts.TorquePulse(off=(0.005, 0.006), duration=0.01, output_dt=1e-3)
+GAPS = [[1e-5, 1e-5], [1e-5, 1e-5]]
 
 
 def stage(**change):
@@ -43,6 +45,71 @@ def tails_chain():
         (lambda: stage(module=-1), r"`module` = -1: must be > 0"),
         (lambda: stage(module=math.nan), r"`module` = nan: must be finite"),
         (lambda: stage(module=True), r"`module` = True: must be a number"),
+        (lambda: stage(module="1.0"), r"`module` = '1.0': must be a number"),
+        (lambda: stage(teeth=("a", 90)), r"`teeth\[0\]` = 'a': must be a whole number"),
+        (
+            lambda: ts.reference_drive().replace(inertia=["a"] * 6),
+            r"`inertia` = \['a', .*\]: must be real numbers \(not bools, strings or complex\)",
+        ),
+        (
+            lambda: ts.reference_drive().replace(mass=[1 + 1j] * 4),
+            r"`mass` = \[\(1\+1j\), .*: must be real numbers",
+        ),
+        (
+            lambda: ts.simulate(ts.reference_drive(), PULSE, [[1e-5, 1e-5], [1e-5]]),
+            r"`half_gaps` = .*: must be an array of one shape",
+        ),
+        (
+            lambda: ts.simulate(ts.reference_drive(), PULSE, [[True, False]]),
+            r"`half_gaps` = \[\[True, False\]\]: must be real numbers",
+        ),
+        (
+            lambda: ts.simulate(ts.reference_drive(), PULSE, GAPS, gap_position=[0.5, -2.0]),
+            r"`gap_position` = -2.0: every element must lie in \[-1, 1\]",
+        ),
+        (
+            lambda: ts.simulate(ts.reference_drive(), PULSE, GAPS, channels="theta5"),
+            r"`channels` = 'theta5': must be a list of channel names",
+        ),
+        (
+            lambda: ts.simulate(ts.reference_drive(), PULSE, GAPS, dt=5e-324),
+            r"`dt` = 5e-324: must be >= 1e-14 s, the duration / 1e\+12",
+        ),
+        (
+            lambda: ts.TorquePulse(off=(1.0, 1.001), duration=0.05, output_dt=1e-3),
+            r"`off` = \[1.0, 1.001\]: the release must end inside the run \(duration = 0.05 s\)",
+        ),
+        (
+            lambda: ts.TorquePulse(on=(0.02, 0.021), off=(0, 0.001), duration=0.05),
+            r"`off` = \[0.0, 0.001\]: the release must start after the on-ramp \[0.02, 0.021\]",
+        ),
+        (
+            lambda: ts.TorquePulse(on=(-0.01, 0.001)),
+            r"`on` = \[-0.01, 0.001\]: must start at t >= 0",
+        ),
+        (lambda: ts.TorquePulse(on=(0, 0.001, 5)), r"`on` = \(0, 0.001, 5\): must be a pair"),
+        (lambda: ts.TorquePulse(on=0.0), r"`on` = 0.0: must be a pair \(start, end\) in s"),
+        (lambda: ts.TorquePulse(on=(0.001, 0.0)), r"`on` = \[0.001, 0.0\]: its end must be after"),
+        (lambda: ts.TorquePulse(torque=0.0), r"`torque` = 0.0: must be non-zero"),
+        (
+            lambda: ts.Experiment(
+                duration=0.05, output_dt=1e-3, load_torque_steps=(ts.Step(5, 0, 6, 1),)
+            ),
+            r"`load_torque_steps\[0\]` = \[5, 0, 6, 1\]: starts after the end of the run",
+        ),
+        (
+            lambda: ts.Experiment(
+                duration=0.05, output_dt=1e-3, load_torque_steps=ts.Step(0, 0, 0.01, 1)
+            ),
+            r"`load_torque_steps` = Step\(.*\): must be a tuple of Step",
+        ),
+        (lambda: ts.SpeedStartup(load_torque="x"), r"`load_torque` = 'x': must be a number"),
+        (lambda: ts.load_study(None), r"`path` = None: must be a path"),
+        (lambda: ts.open_results(None), r"`path` = None: must be a path"),
+        (
+            lambda: ts.reference_chain().sample(n=4, seed="x"),
+            r"`seed` = 'x': must be a whole number",
+        ),
         (lambda: stage(teeth=(0, 90)), r"`teeth\[0\]` = 0: must be >= 1"),
         (lambda: stage(teeth=(18, 90.5)), r"`teeth\[1\]` = 90.5: must be a whole number"),
         (lambda: stage(pressure_angle=45.0), r"`pressure_angle` = 45.0: must lie in \(0, 45\)"),

@@ -82,6 +82,8 @@ class Experiment:
     def __post_init__(self):
         duration = check.positive("duration", self.duration)
         output_dt = check.positive("output_dt", self.output_dt)
+        object.__setattr__(self, "duration", duration)
+        object.__setattr__(self, "output_dt", output_dt)
         points = duration / output_dt
         if abs(points - round(points)) > 1e-9 * points:
             raise ValueError(
@@ -90,11 +92,20 @@ class Experiment:
             )
         check.one_of("motor", self.motor, MOTOR_MODES)
         for name in ("motor_speed", "motor_torque_constant", "load_torque_constant"):
-            check.finite(name, getattr(self, name))
+            object.__setattr__(self, name, check.finite(name, getattr(self, name)))
         for name in ("motor_torque_steps", "load_torque_steps"):
-            steps = tuple(getattr(self, name))
-            if not all(isinstance(s, Step) for s in steps):
-                raise ValueError(f"`{name}` = {steps!r}: must be a sequence of Step.")
+            given = getattr(self, name)
+            steps = tuple(given) if isinstance(given, tuple | list) else None
+            if steps is None or not all(isinstance(s, Step) for s in steps):
+                raise ValueError(
+                    f"`{name}` = {given!r}: must be a tuple of Step (of one: (Step(...),))."
+                )
+            for j, step in enumerate(steps):
+                if step.t0 >= duration:
+                    raise ValueError(
+                        f"`{name}[{j}]` = {[step.t0, step.h0, step.t1, step.h1]}: starts after "
+                        f"the end of the run (duration = {duration:g} s)."
+                    )
             object.__setattr__(self, name, steps)
 
     @property
@@ -171,6 +182,7 @@ class SpeedStartup(Experiment):
         omega = check.finite("omega", omega)
         if omega == 0.0:
             raise ValueError("`omega` = 0.0: must be non-zero (a start-up turns the motor).")
+        load_torque = check.finite("load_torque", load_torque)
         super().__init__(
             duration=duration,
             output_dt=output_dt,
@@ -225,6 +237,23 @@ class TorquePulse(Experiment):
         output_dt: float = 5e-4,
     ):
         torque = check.finite("torque", torque)
+        if torque == 0.0:
+            raise ValueError(
+                "`torque` = 0.0: must be non-zero (a pulse of no torque has no response)."
+            )
+        on, off = _window("on", on), _window("off", off)
+        if on[0] < 0:
+            raise ValueError(f"`on` = {list(on)}: must start at t >= 0 s.")
+        if off[0] < on[1]:
+            raise ValueError(
+                f"`off` = {list(off)}: the release must start after the on-ramp {list(on)} s."
+            )
+        duration = check.positive("duration", duration)
+        if off[1] >= duration:
+            raise ValueError(
+                f"`off` = {list(off)}: the release must end inside the run "
+                f"(duration = {duration:g} s)."
+            )
         steps = (Step(on[0], 0.0, on[1], torque), Step(off[0], 0.0, off[1], -torque))
         super().__init__(
             duration=duration, output_dt=output_dt, motor="fixed", load_torque_steps=steps
@@ -237,3 +266,13 @@ class TorquePulse(Experiment):
 
     def responses(self, time, trace) -> pd.Series:
         return response.release_response(time, trace, self.release)
+
+
+def _window(name: str, value) -> tuple[float, float]:
+    """A ramp's ``(start, end)`` [s]: two finite numbers, the end after the start."""
+    if not isinstance(value, tuple | list) or len(value) != 2:
+        raise ValueError(f"`{name}` = {value!r}: must be a pair (start, end) in s.")
+    start, end = (check.finite(f"{name}[{i}]", v) for i, v in enumerate(value))
+    if not end > start:
+        raise ValueError(f"`{name}` = {list(value)}: its end must be after its start (s).")
+    return start, end

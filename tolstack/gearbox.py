@@ -152,8 +152,8 @@ class Load(_End):
 def _per_gear(name: str, value, gears: int) -> tuple[float, ...]:
     """``value`` (one number, or one per gear) as ``gears`` numbers, each >= 0."""
     try:
-        values = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
+        values = np.atleast_1d(check.numbers(name, value))
+    except ValueError:
         values = np.zeros((0,))
     if values.ndim != 1 or values.size not in (1, gears):
         raise ValueError(

@@ -38,6 +38,7 @@ import pyarrow.parquet as pq
 import xarray as xr
 
 from tolstack import labels
+from tolstack import validation as check
 from tolstack.kernel.layout import STATUS
 
 MANIFEST = "manifest.json"
@@ -319,7 +320,7 @@ class Results:
     """
 
     def __init__(self, path):
-        self.path = Path(path)
+        self.path = Path(check.path("path", path))
         if not self.path.is_dir():
             what = "a file, not a folder" if self.path.exists() else "no such folder"
             raise FolderError(f"{path}: {what}.")
@@ -342,7 +343,7 @@ class Results:
 
     @cached_property
     def samples(self) -> pd.DataFrame:
-        return read_parquet(self.path / SAMPLES, self._stamp())
+        return _indexed(read_parquet(self.path / SAMPLES, self._stamp()), self.path / SAMPLES)
 
     @cached_property
     def metrics(self) -> pd.DataFrame:
@@ -351,7 +352,7 @@ class Results:
                 f"{self.path}: unfinished (no {RESULTS} yet); run the same `tolstack run` "
                 "command again to finish it."
             )
-        return read_parquet(self.path / RESULTS, self._stamp())
+        return _indexed(read_parquet(self.path / RESULTS, self._stamp()), self.path / RESULTS)
 
     @cached_property
     def traces(self) -> dict[str, xr.Dataset]:
@@ -426,6 +427,7 @@ class Results:
 
     def table(self, experiment: str) -> pd.DataFrame:
         """Samples joined with one experiment's metrics: one row per realization."""
+        check.one_of("experiment", experiment, tuple(self.metrics.index.unique("experiment")))
         return self.samples.join(self.metrics.xs(experiment, level="experiment"))
 
     def tidy(self) -> pd.DataFrame:
@@ -500,3 +502,17 @@ class Results:
 def open_results(path) -> Results:
     """Open the results folder of ``tolstack run``."""
     return Results(path)
+
+
+_INDEX = {SAMPLES: ["realization"], RESULTS: ["experiment", "realization"]}
+
+
+def _indexed(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """``frame`` once its index is the one its file holds (a file copied over another of
+    the same study has the same stamp)."""
+    expected = _INDEX[path.name]
+    if list(frame.index.names) != expected:
+        raise FolderError(
+            f"{path}: not a {path.name} (indexed by {list(frame.index.names)}, not {expected})."
+        )
+    return frame

@@ -37,7 +37,7 @@ from tolstack import results as folder
 from tolstack.classes import class_studies
 from tolstack.results import FolderError
 from tolstack.simulate import simulate, step_for
-from tolstack.stepcheck import auto_steps
+from tolstack.stepcheck import auto_steps, failure
 from tolstack.study import Study
 
 PACKAGES = ("tolstack", "numpy", "scipy", "numba", "pandas", "xarray", "pyarrow", "SALib")
@@ -68,7 +68,14 @@ def step_sizes(study: Study, samples: pd.DataFrame, checks: dict | None = None) 
     experiment's name."""
     train = study.train_for(samples)
     if study.step != "auto":
-        return {s.name: step_for(train, s.experiment, study.step) for s in study.experiments}
+        try:
+            return {s.name: step_for(train, s.experiment, study.step) for s in study.experiments}
+        except ValueError as exc:  # a sampled row stiffer than the nominal drive
+            rule = str(exc).split(": ", 1)[1].rstrip(".")
+            raise ValueError(
+                f"{study.path}: `run.step` = {study.step!r}: {rule}, here that of the stiffest "
+                "sampled realization."
+            ) from None
     gaps = folder.half_gaps(samples)
     cases = [
         (train, s.experiment, gaps, study.gap_positions(s, samples)) for s in study.experiments
@@ -215,6 +222,9 @@ def _run(study, out, manifest, client, scheduler, progress, steps=None) -> dict:
         manifest["dt"] = step_sizes(study, samples, checks) if steps is None else steps
         if checks:
             manifest["step_check"] = checks
+        for name, check in checks.items():
+            if failure(name, check):
+                _say(f"{study.name}: warning: {failure(name, check)}")
         manifest["samples_sha256"] = folder.frame_digest(samples)
         _write_manifest(out, manifest)
     chunks = [

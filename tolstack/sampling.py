@@ -53,7 +53,7 @@ def unit_sample(n: int, d: int, seed: int, method: str = "lhs") -> np.ndarray:
     n = check.integer_at_least("n", n, 2)
     d = check.integer_at_least("d", d, 1)
     check.one_of("method", method, METHODS)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check.integer_at_least("seed", seed, 0))
     if method == "random":
         u = rng.random((n, d))
     elif method == "lhs":

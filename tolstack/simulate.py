@@ -71,6 +71,7 @@ def kernel_metrics(stages: int) -> dict[str, tuple[int, str, str]]:
     }
 
 
+MAX_STEPS = 10**12  # steps a run at most; far beyond any that finishes
 GROUP = 64  # realizations per kernel call under a progress bar (at least a chunk a thread)
 WARN_BYTES = 1e9  # an output estimated above this is warned about before the run
 GAP_POSITIONS = {"centred": 0.0, "drive": 1.0, "back": -1.0}
@@ -129,36 +130,28 @@ def simulate(
         the step ``dt`` [s], ``steps``, ``output_every``, ``motor``, the train's
         ``stages`` and its models.
     """
-    if not isinstance(train, DriveTrain):
-        raise ValueError(f"`train` = {train!r}: must be a DriveTrain.")
-    if not isinstance(experiment, Experiment):
-        raise ValueError(f"`experiment` = {experiment!r}: must be an Experiment.")
-    stages = train.stages
-    gaps = np.asarray(half_gaps, dtype=float)
-    if gaps.ndim != 2 or gaps.shape[1] != stages or gaps.shape[0] < 1:
-        raise ValueError(
-            f"`half_gaps` = array of shape {gaps.shape}: must have shape (n, {stages}), "
-            f"one column per stage of the {stages}-stage train."
-        )
-    n = gaps.shape[0]
-    gaps = check.array("half_gaps", gaps, (n, stages), "non_negative")
-    rows = train.realizations
-    if rows is not None and rows != n:
-        raise ValueError(f"`train` has {rows} per-realization rows but `half_gaps` has {n}.")
+    gaps = checked_gaps(train, experiment, half_gaps)
+    n, stages = gaps.shape
     position = _gap_position(gap_position, train.backlash_model, n, stages)
     known = trace_channels(stages)
+    if isinstance(channels, str):
+        raise ValueError(
+            f"`channels` = {channels!r}: must be a list of channel names, e.g. [{channels!r}]."
+        )
     names = list(known) if channels is None else list(channels)
     for name in names:
         check.one_of("channels", name, tuple(known))
 
     step_check = None
     if isinstance(dt, str):
-        from tolstack.stepcheck import auto_step
+        from tolstack.stepcheck import auto_step, failure
 
         if dt != "auto":
             raise ValueError(f"`dt` = {dt!r}: must be a step in seconds or 'auto'.")
         step_check = auto_step(train, experiment, gaps, gap_position)
         dt = step_check.dt
+        if not step_check.passed:
+            warnings.warn(failure(type(experiment).__name__, step_check.as_dict()), stacklevel=2)
     step = step_for(train, experiment, dt)
     every = round(experiment.output_dt / step)
     params = train.parameters(n)
@@ -273,6 +266,29 @@ class KernelRun:
         )
 
 
+def checked_gaps(train, experiment, half_gaps) -> np.ndarray:
+    """``half_gaps`` [m] as a float array of shape (n, stages) once ``train`` is a
+    :class:`DriveTrain` (with n rows, if it has per-realization rows), ``experiment``
+    an :class:`Experiment` and every gap >= 0."""
+    if not isinstance(train, DriveTrain):
+        raise ValueError(f"`train` = {train!r}: must be a DriveTrain.")
+    if not isinstance(experiment, Experiment):
+        raise ValueError(f"`experiment` = {experiment!r}: must be an Experiment.")
+    stages = train.stages
+    gaps = check.numbers("half_gaps", half_gaps)
+    if gaps.ndim != 2 or gaps.shape[1] != stages or gaps.shape[0] < 1:
+        raise ValueError(
+            f"`half_gaps` = array of shape {gaps.shape}: must have shape (n, {stages}), "
+            f"one column per stage of the {stages}-stage train."
+        )
+    n = gaps.shape[0]
+    gaps = check.array("half_gaps", gaps, (n, stages), "non_negative")
+    rows = train.realizations
+    if rows is not None and rows != n:
+        raise ValueError(f"`train` has {rows} per-realization rows but `half_gaps` has {n}.")
+    return gaps
+
+
 def _gap_position(value, backlash_model, n, stages):
     if backlash_model == "paper":
         if value not in (None, "back"):
@@ -287,8 +303,10 @@ def _gap_position(value, backlash_model, n, stages):
         check.one_of("gap_position", value, tuple(GAP_POSITIONS))
         value = GAP_POSITIONS[value]
     a = check.array("gap_position", value, (n, stages))
-    if np.any(np.abs(a) > 1.0):
-        raise ValueError(f"`gap_position` = {a.max()!r}: every element must lie in [-1, 1].")
+    outside = np.abs(a) > 1.0
+    if outside.any():
+        bad = float(a[np.unravel_index(np.argmax(outside), a.shape)])
+        raise ValueError(f"`gap_position` = {bad!r}: every element must lie in [-1, 1].")
     return a
 
 
@@ -301,6 +319,12 @@ def step_for(train: DriveTrain, experiment: Experiment, dt: float | None = None)
         dt = stable
     else:
         dt = check.positive("dt", dt)
+        smallest = experiment.duration / MAX_STEPS
+        if dt < smallest:
+            raise ValueError(
+                f"`dt` = {dt!r}: must be >= {smallest:.3g} s, the duration / {MAX_STEPS:.0e} "
+                "(at most that many steps a run)."
+            )
         if dt > limit:
             raise ValueError(
                 f"`dt` = {dt!r}: must be <= the RK4 stability limit {limit:.4g} s "

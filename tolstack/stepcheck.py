@@ -48,6 +48,7 @@ import numba
 import numpy as np
 import pandas as pd
 
+from tolstack import validation as check
 from tolstack.experiment import Experiment
 from tolstack.kernel.ensemble import LANES
 from tolstack.train import DriveTrain
@@ -169,6 +170,11 @@ def auto_steps(cases, tolerance: float = TOLERANCE) -> list:
     are ``(train, experiment, half_gaps, gap_position)``. Each check's ``seconds`` is
     the wall time from the start until its last run finished (the runs of all the
     experiments share the threads)."""
+    from tolstack.simulate import checked_gaps
+
+    tolerance = check.between("tolerance", tolerance, 0.0, 1.0)
+    for train, experiment, half_gaps, _ in cases:
+        checked_gaps(train, experiment, half_gaps)
     started = time.perf_counter()
     checks = [_Check(*case, tolerance) for case in cases]
     seconds = [0.0] * len(checks)
@@ -294,6 +300,18 @@ def _measure(train, experiment, gaps, position, dt, columns):
     ds = simulate(train, experiment, gaps, position, dt=dt, channels=channels, progress=False)
     ok = bool((ds.status.values == 0).all())
     return measures(experiment, ds)[columns].reset_index(drop=True), ok
+
+
+def failure(name: str, check: dict) -> str | None:
+    """The warning a run prints when ``check`` (``StepCheck.as_dict``) found no step that
+    agrees with half of it; None when it passed."""
+    if check["passed"]:
+        return None
+    return (
+        f"the step check of {name} found no step within {check['tolerance']:.2g} of half of "
+        f"it (the closest, {check['worst']}, off by {check['relative']:.2g} relative); it "
+        f"runs at the finest step the check ran, {check['dt'] * 1e6:.4g} µs"
+    )
 
 
 def describe(name: str, check: dict) -> str:

@@ -101,6 +101,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tolstack import validation as check
 from tolstack.analysis import ANALYSES_KEYS, Spec, ToleranceClass, class_samples
 from tolstack.classes import CLASS_REALIZATIONS, OPTIMUM
 from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
@@ -204,7 +205,7 @@ def load_study(path) -> Study:
     at the ends of each sampled band, the backlash the tolerances can give, the timing
     of the experiments, the outputs and specs, and the size of the run.
     """
-    path = Path(path)
+    path = Path(check.path("path", path))
     try:
         raw = path.read_bytes()
     except IsADirectoryError:
@@ -844,36 +845,10 @@ def _experiment(key, kind, item, errors) -> Experiment | None:
     if not ok:
         return None
     try:
-        experiment = EXPERIMENT_TYPES[kind](**values)
+        return EXPERIMENT_TYPES[kind](**values)
     except ValueError as exc:
         errors.wrap(key, exc, _STUDY_KEYS)
         return None
-    mistakes = len(errors.lines)
-    duration = experiment.duration
-    if kind == "torque_pulse":
-        on = values.get("on", fields["on"].default)
-        off = values.get("off", fields["off"].default)
-        if on[0] < 0:
-            errors.add(f"{key}.on", list(on), "must start at t >= 0 s")
-        elif off[0] < on[1]:
-            errors.add(
-                f"{key}.off", list(off), f"the release must start after the on-ramp {list(on)} s"
-            )
-        elif off[1] >= duration:
-            errors.add(
-                f"{key}.off",
-                list(off),
-                f"the release must end inside the run (duration = {duration:g} s)",
-            )
-    for name in ("motor_torque_steps", "load_torque_steps"):
-        for j, step in enumerate(values.get(name, ())):
-            if step.t0 >= duration:
-                errors.add(
-                    f"{key}.{name}[{j}]",
-                    [step.t0, step.h0, step.t1, step.h1],
-                    f"starts after the end of the run (duration = {duration:g} s)",
-                )
-    return experiment if len(errors.lines) == mistakes else None
 
 
 def _experiments(items, train, errors):

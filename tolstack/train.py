@@ -150,7 +150,7 @@ class DriveTrain:
     mesh_damping: np.ndarray | None = None
 
     def __post_init__(self):
-        ratio = np.asarray(self.contact_ratio, dtype=float)
+        ratio = check.numbers("contact_ratio", self.contact_ratio)
         stages = ratio.shape[-1] if ratio.ndim in (1, 2) else 0
         if not 1 <= stages <= L.MAX_STAGES:
             raise ValueError(
@@ -160,7 +160,7 @@ class DriveTrain:
         names = element_names(stages)
         for name, (kind, rule, _) in _VECTOR_FIELDS.items():
             k = len(names[kind])
-            value = np.asarray(getattr(self, name), dtype=float)
+            value = check.numbers(name, getattr(self, name))
             if value.ndim not in (1, 2) or value.shape[-1] != k:
                 raise ValueError(
                     f"`{name}` = array of shape {value.shape}: must have shape ({k},) or "
@@ -168,7 +168,7 @@ class DriveTrain:
                 )
             object.__setattr__(self, name, check.array(name, value, value.shape, rule))
         if self.mesh_damping is not None:
-            value = np.asarray(self.mesh_damping, dtype=float)
+            value = check.numbers("mesh_damping", self.mesh_damping)
             if value.ndim not in (1, 2) or value.shape[-1] != stages:
                 raise ValueError(
                     f"`mesh_damping` = array of shape {value.shape}: "

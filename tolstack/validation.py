@@ -7,18 +7,21 @@ mistake costs a clear ``ValueError`` and not a half-finished computation.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
 
 def _fail(field: str, value, rule: str):
+    if isinstance(value, np.generic):
+        value = value.item()  # 2.0, not np.float64(2.0)
     raise ValueError(f"`{field}` = {value!r}: {rule}.")
 
 
 def finite(field: str, value) -> float:
     """Return ``value`` as a float, refusing NaN, infinities and non-numbers (a bool
-    included: ``True`` is not a step or a torque)."""
-    if isinstance(value, (bool, np.bool_)):
+    and a string included: ``True`` and ``"0.05"`` are not a step or a torque)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
         _fail(field, value, "must be a number")
     try:
         x = float(value)
@@ -55,12 +58,25 @@ def between(field: str, value, low: float, high: float) -> float:
 
 def integer_at_least(field: str, value, minimum: int) -> int:
     """Return ``value`` as an int that must be >= ``minimum``."""
-    if isinstance(value, bool) or not float(value).is_integer():
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        _fail(field, value, "must be a whole number")
+    try:
+        whole = float(value).is_integer()
+    except (TypeError, ValueError):
+        whole = False
+    if not whole:
         _fail(field, value, "must be a whole number")
     n = int(value)
     if n < minimum:
         _fail(field, value, f"must be >= {minimum}")
     return n
+
+
+def path(field: str, value):
+    """Return ``value`` if it is a path: a ``str`` or an ``os.PathLike``."""
+    if not isinstance(value, str | os.PathLike):
+        _fail(field, value, "must be a path (a str or a pathlib.Path)")
+    return value
 
 
 def one_of(field: str, value, choices) -> str:
@@ -70,12 +86,34 @@ def one_of(field: str, value, choices) -> str:
     return value
 
 
+def _real(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+def numbers(field: str, value) -> np.ndarray:
+    """Return ``value`` as a float64 array, refusing ragged sequences, bools, strings,
+    None and complex numbers (numpy would cast them or fail without naming ``field``)."""
+    try:
+        raw = np.asarray(value)
+    except ValueError:
+        _fail(field, value, "must be an array of one shape (its rows differ in length)")
+    a = None
+    if raw.dtype.kind in "iuf":
+        a = raw.astype(float)
+    elif raw.dtype.kind == "O" and all(_real(x) for x in raw.flat):
+        a = raw.astype(float)
+    if a is None:
+        shown = value if raw.size <= 8 else f"array of {raw.dtype} of shape {raw.shape}"
+        _fail(field, shown, "must be real numbers (not bools, strings or complex)")
+    return a
+
+
 def array(field: str, value, shape: tuple[int, ...], rule: str = "finite") -> np.ndarray:
     """Return ``value`` broadcast to ``shape`` as float64, checked element-wise.
 
     ``rule`` is ``"finite"``, ``"positive"`` (> 0) or ``"non_negative"`` (>= 0).
     """
-    a = np.asarray(value, dtype=float)
+    a = numbers(field, value)
     try:
         a = np.broadcast_to(a, shape)
     except ValueError:
