@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 import tolstack as ts
@@ -104,6 +105,18 @@ def tails_chain():
             r"`load_torque_steps` = Step\(.*\): must be a tuple of Step",
         ),
         (lambda: ts.SpeedStartup(load_torque="x"), r"`load_torque` = 'x': must be a number"),
+        (
+            lambda: ts.reference_chain().half_gaps(None),
+            r"`samples` = None: must be a DataFrame with the columns \['stage1.backlash_um'",
+        ),
+        (
+            lambda: ts.Gearbox(None, (), None, None, 1e8),
+            r"`stages` = None: must be a list of Stage",
+        ),
+        (
+            lambda: ts.reference_drive().replace(mass=np.ones((3, 4)), inertia=np.ones((2, 6))),
+            r"`mass` = array of 3 rows: must have the 2 per-realization rows of `inertia`",
+        ),
         (lambda: ts.load_study(None), r"`path` = None: must be a path"),
         (lambda: ts.open_results(None), r"`path` = None: must be a path"),
         (

@@ -149,6 +149,13 @@ class Load(_End):
     """
 
 
+def _sequence(name: str, value) -> tuple:
+    """``value`` as a tuple if it is a list or a tuple (one Stage is not a gearbox)."""
+    if not isinstance(value, list | tuple):
+        raise ValueError(f"`{name}` = {value!r}: must be a list of {name[:-1].title()}.")
+    return tuple(value)
+
+
 def _per_gear(name: str, value, gears: int) -> tuple[float, ...]:
     """``value`` (one number, or one per gear) as ``gears`` numbers, each >= 0."""
     try:
@@ -194,7 +201,7 @@ class Gearbox:
     bearing_damping: tuple[float, ...] | None = None
 
     def __post_init__(self):
-        stages, shafts = tuple(self.stages), tuple(self.shafts)
+        stages, shafts = _sequence("stages", self.stages), _sequence("shafts", self.shafts)
         if not 1 <= len(stages) <= MAX_STAGES or not all(isinstance(s, Stage) for s in stages):
             raise ValueError(
                 f"`stages` = {stages!r}: must be 1 to {MAX_STAGES} Stage, driving end first."

@@ -318,6 +318,13 @@ class Chain:
     def half_gaps(self, samples: pd.DataFrame) -> np.ndarray:
         """Line-of-action half-gaps [m], shape (n, stages), of sampled backlash; a
         negative backlash raises :class:`NegativeBacklash`."""
+        needed = [backlash_column(k + 1) for k in range(len(self.stages))]
+        if not isinstance(samples, pd.DataFrame) or not set(needed) <= set(samples.columns):
+            shown = list(samples.columns) if isinstance(samples, pd.DataFrame) else samples
+            raise ValueError(
+                f"`samples` = {shown!r}: must be a DataFrame with the columns {needed} "
+                "(a table of Chain.sample)."
+            )
         gaps = []
         for k, s in enumerate(self.stages):
             backlash = samples[backlash_column(k + 1)].to_numpy()

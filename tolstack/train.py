@@ -179,6 +179,17 @@ class DriveTrain:
                 "mesh_damping",
                 check.array("mesh_damping", value, value.shape, "non_negative"),
             )
+        rows = {}
+        for name in (*_VECTOR_FIELDS, "mesh_damping"):
+            value = getattr(self, name)
+            if value is not None and value.ndim == 2:
+                rows.setdefault(value.shape[0], name)
+        if len(rows) > 1:
+            (a, first), (b, second) = list(rows.items())[:2]
+            raise ValueError(
+                f"`{second}` = array of {b} rows: must have the {a} per-realization rows of "
+                f"`{first}` (every field given per realization needs one row each)."
+            )
         if np.any(self.contact_ratio < 1.0) or np.any(self.contact_ratio >= 2.0):
             raise ValueError(
                 f"`contact_ratio` = {self.contact_ratio.tolist()}: must lie in [1, 2) "
@@ -226,9 +237,7 @@ class DriveTrain:
         """Number of per-realization rows, or None when every field is one value."""
         fields = [getattr(self, f) for f in _VECTOR_FIELDS] + [self.mesh_damping]
         rows = {v.shape[0] for v in fields if v is not None and v.ndim == 2}
-        if len(rows) > 1:
-            raise ValueError(f"per-realization fields have different numbers of rows: {rows}.")
-        return rows.pop() if rows else None
+        return rows.pop() if rows else None  # one count: __post_init__ checks it
 
     def parameters(self, n: int) -> np.ndarray:
         """Kernel parameter rows, shape (n, layout.parameters(N).size), SI units;
