@@ -100,6 +100,7 @@ MISTAKES = [
     (["run", "{tmp}/missing.toml"], "no such study file"),
     (["run", "{bad}"], "1 mistake in the study file:"),
     (["run", "{study}", "--out", "{study}"], "a file, not a folder"),
+    (["run", "{study}", "--out", ""], "`--out` = '': must name a folder"),
     (["run", "{study}", "--out", "{readonly}"], "cannot write there"),
     (["run", "{study}", "--out", "{tmp}/o", "--scheduler", "nowhere"], "`scheduler` = 'nowhere'"),
     (["show", "{tmp}/missing"], "no such folder"),

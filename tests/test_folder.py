@@ -300,6 +300,57 @@ def test_open_results_names_a_damaged_file(straight, other, copy):
         _ = open_results(copy).metrics
 
 
+def drop_status(path, other):
+    table = pq.read_table(path)
+    stamp = json.loads(table.schema.metadata[b"tolstack"])
+    folder.write_parquet(path, table.to_pandas().drop(columns="status"), stamp)
+
+
+def drop_a_manifest_key(key):
+    def drop(path, other):
+        manifest = json.loads(path.read_text())
+        del manifest[key]
+        manifest["checksum"] = folder.manifest_checksum(manifest)
+        path.write_text(json.dumps(manifest))
+
+    drop.__name__ = f"drop_{key}"
+    return drop
+
+
+def edit_the_study(path, other):
+    path.write_text(path.read_text().replace("n = 12", "n = 11"))
+
+
+READ_REFUSED = [
+    # a finished folder read (open_results, the report), not resumed
+    ("samples.parquet", drop_column, "samples.parquet: damaged \\(its sha256 differs"),
+    ("samples.parquet", change_a_sample, "samples.parquet: damaged \\(its sha256 differs"),
+    ("results.parquet", drop_status, "results.parquet: damaged \\(no status column\\)"),
+    (
+        "manifest.json",
+        drop_a_manifest_key("versions"),
+        "not a tolstack manifest \\(missing versions",
+    ),
+    ("manifest.json", drop_a_manifest_key("dt"), "finished without dt: written by another version"),
+    ("study.toml", edit_the_study, "study.toml: edited after the run"),
+]
+
+
+@pytest.mark.parametrize(
+    "relative, damage, message",
+    READ_REFUSED,
+    ids=[f"{r}-{d.__name__}" for r, d, _ in READ_REFUSED],
+)
+def test_a_damaged_finished_folder_is_refused_by_the_report(
+    straight, other, copy, relative, damage, message
+):
+    from tolstack.report import write_report
+
+    damage(copy / relative, other)
+    with pytest.raises(FolderError, match=message):
+        write_report(copy, progress=False)
+
+
 def test_a_file_copied_over_another_of_the_same_study_is_refused(straight, copy):
     # the same stamp (study digest) on both: only the index tells them apart
     shutil.copy(copy / "samples.parquet", copy / "results.parquet")

@@ -576,6 +576,28 @@ CASES = [
         {"[analyses]\n": "[analyses]\nsobol_samples = 1000\n"},
     ),
     (
+        "sobol samples beyond the cap",
+        "",
+        "analyses.sobol_samples",
+        {"[analyses]\n": "[analyses]\nsobol_samples = 1073741824\n"},
+    ),
+    (
+        "analyses seed beyond numpy's legacy seeds",
+        "",
+        "analyses.seed",
+        {"[analyses]\n": "[analyses]\nseed = 4294967296\n"},
+    ),
+    (
+        "class runs too large for the machine",
+        "",
+        "analyses.class_realizations",
+        {
+            "[analyses]\n": "[analyses]\nclass_realizations = 1000000000000\n",
+            "max = 6.0\n": 'max = 6.0\n[[analyses.specs]]\noutput = "pulse.dte_peak2"\n'
+            "max = 1e-3\n",
+        },
+    ),
+    (
         "second order not a boolean",
         "",
         "analyses.second_order",

@@ -62,7 +62,7 @@ def _user_errors():
 def run(
     study: Annotated[Path, typer.Argument(help="Study file (TOML).", show_default=False)],
     out: Annotated[
-        Path | None,
+        str | None,
         typer.Option(help="Results folder.", show_default="reports/<study file stem>"),
     ] = None,
     scheduler: Annotated[
@@ -79,8 +79,10 @@ def run(
     from tolstack.runner import run_study
     from tolstack.studyfile import load_study
 
-    out = out or Path("reports") / study.stem
     with _user_errors():
+        if out is not None and not out.strip():
+            raise ValueError(f"`--out` = {out!r}: must name a folder.")
+        out = Path(out) if out is not None else Path("reports") / study.stem
         try:
             run_study(load_study(study), out, scheduler=scheduler, progress=progress)
             if report:

@@ -24,7 +24,14 @@ from tolstack.classes import OPTIMUM, candidates, class_results, optimum
 from tolstack.experiment import SpeedStartup, TorquePulse
 from tolstack.optimum import P9973, model_cost, pareto_front
 from tolstack.progress import bar as progress_bar
-from tolstack.results import CASE, RETURN_DIFFERENCE, STUDY, open_results
+from tolstack.results import (
+    CASE,
+    RESULTS,
+    RETURN_DIFFERENCE,
+    STUDY,
+    FolderError,
+    open_results,
+)
 from tolstack.return_difference import return_difference
 from tolstack.simulate import trace_channels
 from tolstack.stepcheck import describe
@@ -216,6 +223,15 @@ def write_report(out, progress: bool | None = None) -> Path:
     out = Path(out)
     res = open_results(out)
     study = load_study(out / STUDY)
+    if study.digest != res.manifest["digest"]:
+        raise FolderError(
+            f"{out / STUDY}: edited after the run (sha256 {study.digest[:16]}, the run's "
+            f"{res.manifest['digest'][:16]}); run the edited study into a new folder."
+        )
+    measured = {m for spec in study.experiments for m in spec.metrics(study.stages)}
+    missing = sorted(measured - set(res.metrics.columns))
+    if missing:
+        raise FolderError(f"{out / RESULTS}: damaged (columns missing {missing}).")
     (out / "figures").mkdir(exist_ok=True)
     sampled = res.sampled
     seed = study.analyses.get("seed", 0)

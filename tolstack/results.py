@@ -198,8 +198,13 @@ def read_manifest(path) -> dict:
         manifest = json.loads(path.read_text())
     except Exception as exc:  # noqa: BLE001 - any failure to read is damage
         raise _damaged(path, exc) from None
-    required = (*IDENTITY, "runs", "checksum")
+    required = (*IDENTITY, "versions", "runs", "checksum")
     missing = [k for k in required if not isinstance(manifest, dict) or k not in manifest]
+    runs = manifest.get("runs") if not missing else None
+    if not missing and not (
+        isinstance(runs, list) and all(isinstance(r, dict) and "seconds" in r for r in runs)
+    ):
+        missing = ["runs[].seconds"]
     if missing:
         raise FolderError(f"{path}: not a tolstack manifest (missing {', '.join(missing)}).")
     if manifest["checksum"] != manifest_checksum(manifest):
@@ -343,7 +348,12 @@ class Results:
 
     @cached_property
     def samples(self) -> pd.DataFrame:
-        return _indexed(read_parquet(self.path / SAMPLES, self._stamp()), self.path / SAMPLES)
+        path = self.path / SAMPLES
+        frame = _indexed(read_parquet(path, self._stamp()), path)
+        known = self.manifest.get("samples_sha256")
+        if known is not None and frame_digest(frame) != known:
+            raise FolderError(f"{path}: damaged (its sha256 differs from the manifest's).")
+        return frame
 
     @cached_property
     def metrics(self) -> pd.DataFrame:
@@ -351,6 +361,12 @@ class Results:
             raise FolderError(
                 f"{self.path}: unfinished (no {RESULTS} yet); run the same `tolstack run` "
                 "command again to finish it."
+            )
+        later = [k for k in IDENTITY_LATER if k not in self.manifest]
+        if later:
+            raise FolderError(
+                f"{self.path / MANIFEST}: finished without {', '.join(later)}: written by another "
+                "version of tolstack; run the study again into a new folder."
             )
         return _indexed(read_parquet(self.path / RESULTS, self._stamp()), self.path / RESULTS)
 
@@ -515,4 +531,6 @@ def _indexed(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
         raise FolderError(
             f"{path}: not a {path.name} (indexed by {list(frame.index.names)}, not {expected})."
         )
+    if path.name == RESULTS and "status" not in frame.columns:
+        raise FolderError(f"{path}: damaged (no status column).")
     return frame

@@ -103,7 +103,7 @@ import numpy as np
 
 from tolstack import validation as check
 from tolstack.analysis import ANALYSES_KEYS, Spec, ToleranceClass, class_samples
-from tolstack.classes import CLASS_REALIZATIONS, OPTIMUM
+from tolstack.classes import CLASS_REALIZATIONS, OPTIMUM, dynamic_experiments
 from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
 from tolstack.gearbox import (
     BEARING_DAMPING_RATIO,
@@ -191,6 +191,8 @@ NAME = re.compile(r"[A-Za-z0-9_-]+")  # experiment (they name files) and class n
 _POSITIVE = ("duration", "output_dt")
 _STUDY_KEYS = {"motor_speed": "omega", "load_torque_constant": "load_torque"}
 MAX_REALIZATION_STEPS = 1e15  # about a year at the benchmark's 30 M realization-steps/s
+ANALYSIS_SEEDS = 2**32  # SALib seeds numpy's legacy generator, which takes [0, 2^32)
+MAX_SOBOL_SAMPLES = 2**20  # base samples: (d + 2) 2^20 chain evaluations, gigabytes
 _POSITIONS = ", ".join((*GAP_POSITIONS, "sampled"))
 
 
@@ -267,6 +269,7 @@ def load_study(path) -> Study:
     )
     _check_size(study, errors)
     errors.raise_any()
+    _check_class_size(study, errors)
     _check_sampled_backlash(study, written, classes_written, errors)
     errors.raise_any()
     return study
@@ -315,9 +318,12 @@ class _Errors:
         else:
             self.lines.append(f"{self.path}: `{key}`: {exc}")
 
-    def integer(self, key, value, minimum):
+    def integer(self, key, value, minimum, maximum=None):
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
             self.add(key, value, f"must be a whole number >= {minimum}")
+            return minimum
+        if maximum is not None and value > maximum:
+            self.add(key, value, f"must be a whole number <= {maximum}")
             return minimum
         return value
 
@@ -939,8 +945,10 @@ def _analyses(table, chain, written, metrics, method, errors):
             "must be a power of two for sampling method 'sobol' (the class runs share it)",
         )
     costs = _costs(table.get("costs", {}), chain, errors)
-    seed = errors.integer("analyses.seed", table.get("seed", 0), 0)
-    n = errors.integer("analyses.sobol_samples", table.get("sobol_samples", 1024), 2)
+    seed = errors.integer("analyses.seed", table.get("seed", 0), 0, ANALYSIS_SEEDS - 1)
+    n = errors.integer(
+        "analyses.sobol_samples", table.get("sobol_samples", 1024), 2, MAX_SOBOL_SAMPLES
+    )
     if n & (n - 1):
         errors.add("analyses.sobol_samples", n, "must be a power of two")
     second = table.get("second_order", False)
@@ -1090,6 +1098,32 @@ def _bytes(n: float) -> str:
 def memory_bytes() -> int:
     """This machine's physical memory [bytes]."""
     return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def _check_class_size(study: Study, errors) -> None:
+    """Refuse class runs (``[analyses] class_realizations`` of each class through the
+    dynamic specs' experiments) beyond the machine's memory or ``MAX_REALIZATION_STEPS``."""
+    classes = len(study.analyses.get("classes", [])) + bool(study.analyses.get("costs"))
+    names = dynamic_experiments(study)
+    if not classes or not names:
+        return
+    n = study.analyses.get("class_realizations", CLASS_REALIZATIONS)
+    given = study.step if isinstance(study.step, float) else None
+    work = 0
+    for spec in study.experiments:
+        if spec.name in names:
+            experiment = spec.experiment
+            dt = step_for(study.train, experiment, given)
+            work += n * classes * experiment.output_points * round(experiment.output_dt / dt)
+    need = n * (2 * study.dimensions + 6 * study.stages + 2) * 8
+    if need > memory_bytes() or work > MAX_REALIZATION_STEPS:
+        errors.add(
+            "analyses.class_realizations",
+            n,
+            f"{classes} class runs of {n:.3g} realizations need {work:.3g} realization-steps "
+            f"and {_bytes(need)} of samples each, more than {MAX_REALIZATION_STEPS:.0e} or "
+            f"this machine's {_bytes(memory_bytes())}: lower it",
+        )
 
 
 def _check_size(study: Study, errors) -> None:
