@@ -1,15 +1,18 @@
 """Every bad-input rule raises a ValueError naming the field, the value and the rule."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import tolstack as ts
+from tolstack import analysis
 
 D = ts.Deviation
 PULSE = ts.TorquePulse(off=(0.005, 0.006), duration=0.01, output_dt=1e-3)
 GAPS = [[1e-5, 1e-5], [1e-5, 1e-5]]
+SMALL = ts.open_results(Path(__file__).parent.parent / "examples" / "results" / "small")
 
 
 def stage(**change):
@@ -112,6 +115,37 @@ def tails_chain():
         (
             lambda: ts.Gearbox(None, (), None, None, 1e8),
             r"`stages` = None: must be a list of Stage",
+        ),
+        (
+            lambda: analysis.sobol_return_difference(ts.reference_chain(), n=3),
+            r"`n` = 3: must be a power of two",
+        ),
+        (
+            lambda: analysis.sobol_return_difference(ts.reference_chain(), n=8, seed=2**40),
+            r"`seed` = 1099511627776: must be < 2\*\*32",
+        ),
+        (
+            lambda: analysis.morris_return_difference(ts.reference_chain(), trajectories=0),
+            r"`trajectories` = 0: must be >= 2",
+        ),
+        (
+            lambda: analysis.moment_independent(SMALL, ["pulse.nope"]),
+            r"`output` = 'pulse.nope': must be return_difference_arcmin or <experiment>.<metric>",
+        ),
+        (
+            lambda: analysis.moment_independent(SMALL, "pulse.decay_time"),
+            r"`outputs` = 'pulse.decay_time': must be a list of outputs",
+        ),
+        (lambda: analysis.sobol_outputs(SMALL), r"sampled with method 'lhs'; Sobol indices need"),
+        (
+            lambda: analysis.decision_table([], []),
+            r"`specs` = \[\]: must be a non-empty list of Spec",
+        ),
+        (lambda: analysis.Spec("x", 1.0, True, 150), r"`level` = 150: must lie in \(0, 100\)"),
+        (lambda: analysis.Spec("x", 1.0, "no", 95), r"`upper` = 'no': must be True \(a max\)"),
+        (
+            lambda: analysis.ToleranceClass("a", -5, ts.reference_chain()),
+            r"`cost` = -5: must be >= 0",
         ),
         (
             lambda: ts.reference_drive().replace(mass=np.ones((3, 4)), inertia=np.ones((2, 6))),

@@ -25,6 +25,7 @@ from SALib.sample import morris as morris_sample
 from SALib.sample import sobol as sobol_sample
 from scipy import stats
 
+from tolstack import validation as check
 from tolstack.gears import Chain
 from tolstack.results import RETURN_DIFFERENCE, Results
 from tolstack.return_difference import evaluate_chain
@@ -57,6 +58,14 @@ class Spec:
     upper: bool
     level: float
 
+    def __post_init__(self):
+        if not isinstance(self.output, str) or not self.output:
+            raise ValueError(f"`output` = {self.output!r}: must be an output's name.")
+        object.__setattr__(self, "limit", check.finite("limit", self.limit))
+        if not isinstance(self.upper, bool):
+            raise ValueError(f"`upper` = {self.upper!r}: must be True (a max) or False (a min).")
+        object.__setattr__(self, "level", check.between("level", self.level, 0.0, 100.0))
+
     def label(self) -> str:
         return f"{self.output} {'<=' if self.upper else '>='} {self.limit:g} at {self.level:g} %"
 
@@ -73,6 +82,29 @@ class ToleranceClass:
     name: str
     cost: float
     chain: Chain
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"`name` = {self.name!r}: must be a non-empty string.")
+        object.__setattr__(self, "cost", check.non_negative("cost", self.cost))
+        if not isinstance(self.chain, Chain):
+            raise ValueError(f"`chain` = {self.chain!r}: must be a Chain.")
+
+
+def _chain(chain) -> None:
+    if not isinstance(chain, Chain):
+        raise ValueError(f"`chain` = {chain!r}: must be a Chain.")
+
+
+def _seed(seed) -> int:
+    """``seed`` for SALib, which seeds numpy's legacy generator: a whole number in
+    [0, 2^32)."""
+    seed = check.integer_at_least("seed", seed, 0)
+    if seed >= 2**32:
+        raise ValueError(
+            f"`seed` = {seed}: must be < 2**32 (the seeds numpy's legacy generator takes)."
+        )
+    return seed
 
 
 def _return_difference(chain: Chain, u: np.ndarray) -> np.ndarray:
@@ -98,8 +130,14 @@ def sobol_return_difference(
     and ``S1_distinguishable`` / ``ST_distinguishable`` (interval excludes zero); with
     ``second_order`` the ``S2`` matrix is in ``attrs["S2"]``.
     """
+    _chain(chain)
+    n = check.integer_at_least("n", n, 2)
+    if n & (n - 1):
+        raise ValueError(f"`n` = {n}: must be a power of two (Saltelli's scheme).")
+    if not isinstance(second_order, bool):
+        raise ValueError(f"`second_order` = {second_order!r}: must be True or False.")
     plan = problem(chain.tolerance_names())
-    u = sobol_sample.sample(plan, n, calc_second_order=second_order, seed=seed)
+    u = sobol_sample.sample(plan, n, calc_second_order=second_order, seed=_seed(seed))
     result = salib_sobol.analyze(
         plan, _return_difference(chain, u), calc_second_order=second_order, seed=seed
     )
@@ -124,9 +162,11 @@ def morris_return_difference(chain: Chain, trajectories: int = 64, seed: int = 0
     law, as their Sobol indices do. Returns ``mu_star`` [arcmin per σ of the input],
     ``mu_star_conf``, ``sigma``, one row per tolerance.
     """
+    _chain(chain)
+    trajectories = check.integer_at_least("trajectories", trajectories, 2)
     deviations = chain.deviations()
     plan = problem(chain.tolerance_names())
-    u = morris_sample.sample(plan, trajectories, num_levels=4, seed=seed)
+    u = morris_sample.sample(plan, trajectories, num_levels=4, seed=_seed(seed))
     lower = np.array([d.lower for d in deviations])
     band = np.array([d.band for d in deviations])
     x = lower + u * band
@@ -144,6 +184,15 @@ def morris_return_difference(chain: Chain, trajectories: int = 64, seed: int = 0
     return table
 
 
+def _checked(results, outputs, seed) -> int:
+    """The seed of an analysis of ``results``' ``outputs`` once both are checked."""
+    if not isinstance(results, Results):
+        raise ValueError(f"`results` = {results!r}: must be Results (tolstack.open_results).")
+    if isinstance(outputs, str):
+        raise ValueError(f"`outputs` = {outputs!r}: must be a list of outputs, e.g. [{outputs!r}].")
+    return _seed(seed)
+
+
 def _sampled_values(results: Results, outputs):
     """``(output, values, usable)`` of each of ``outputs`` (default every output) over
     the sampled realizations; usable where the experiment ran ok and the value is finite."""
@@ -159,6 +208,12 @@ def sobol_outputs(results: Results, outputs=None, seed: int = 0) -> pd.DataFrame
     order). An output with a failed realization is not analysed, since leaving a row
     out breaks the design: it is named in ``attrs["skipped"]``. One row per
     (output, input)."""
+    seed = _checked(results, outputs, seed)
+    method = (results.manifest or {}).get("method", "saltelli")
+    if method != "saltelli":
+        raise ValueError(
+            f"`results`: sampled with method {method!r}; Sobol indices need 'saltelli'."
+        )
     inputs = results.inputs
     rows, skipped = [], {}
     for output, y, usable in _sampled_values(results, outputs):
@@ -194,6 +249,7 @@ def moment_independent(results: Results, outputs=None, seed: int = 0) -> pd.Data
     few values), is skipped and named in ``attrs["skipped"]``. One row per
     (output, input).
     """
+    seed = _checked(results, outputs, seed)
     samples = results.sampled
     inputs = results.inputs
     rows, skipped = [], {}
@@ -391,6 +447,12 @@ def decision_table(specs, classes, simulated=None, seed: int = 0, confidence: fl
     Returns ``(table, cheapest)``: a DataFrame indexed by (class, spec), and the name of
     the cheapest passing class or None.
     """
+    for name, items, kind in (("specs", specs, Spec), ("classes", classes, ToleranceClass)):
+        if not isinstance(items, list | tuple) or not items:
+            raise ValueError(f"`{name}` = {items!r}: must be a non-empty list of {kind.__name__}.")
+        for item in items:
+            if not isinstance(item, kind):
+                raise ValueError(f"`{name}` element {item!r}: must be a {kind.__name__}.")
     simulated = simulated or {}
     rows = []
     for cls in classes:

@@ -437,7 +437,13 @@ class Results:
         (its experiment ran ok)."""
         if output == RETURN_DIFFERENCE:
             return self.samples.loc[index, output].to_numpy(), np.ones(len(index), bool)
-        experiment, metric = output.split(".", 1)
+        experiment, _, metric = str(output).partition(".")
+        experiments = tuple(self.metrics.index.unique("experiment"))
+        if experiment not in experiments or metric not in self.metrics.columns:
+            raise ValueError(
+                f"`output` = {output!r}: must be {RETURN_DIFFERENCE} or <experiment>.<metric> "
+                f"of this study (its experiments: {', '.join(experiments)})."
+            )
         table = self.metrics.xs(experiment, level="experiment").loc[index]
         return table[metric].to_numpy(), (table["status"] == 0).to_numpy()
 

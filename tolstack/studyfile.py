@@ -983,11 +983,12 @@ def _analyses(table, chain, written, metrics, method, errors):
             errors.add(key, item, "give exactly one of max and min")
             continue
         level = item.get("level", 99.73)
-        if isinstance(level, bool) or not isinstance(level, int | float) or not 0 < level < 100:
+        bad_level = isinstance(level, bool) or not isinstance(level, int | float)
+        if bad_level or not 0 < level < 100:
             errors.add(f"{key}.level", level, "must be a percentage in (0, 100)")
         side = "max" if "max" in item else "min"
         limit = errors.number(f"{key}.{side}", item[side])
-        if limit is None:
+        if limit is None or bad_level or not 0 < level < 100:
             continue
         specs.append(Spec(str(output), limit, side == "max", float(level)))
     classes, classes_written, names = [], [], set()
@@ -1004,7 +1005,8 @@ def _analyses(table, chain, written, metrics, method, errors):
         if errors.number(f"{key}.cost", cost) is not None and cost < 0:
             errors.add(f"{key}.cost", cost, "must be a number >= 0")
         class_chain, given = _with_tolerances(chain, item, key, errors, written)
-        classes.append(ToleranceClass(str(name), float(cost) if _real(cost) else 1.0, class_chain))
+        cost = float(cost) if _real(cost) and cost >= 0 else 1.0  # 1 after an error, reported
+        classes.append(ToleranceClass(str(name) or f"class{i + 1}", cost, class_chain))
         classes_written.append(given)
     analyses = {
         "seed": seed,
