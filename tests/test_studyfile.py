@@ -650,6 +650,22 @@ CASES = [
     ),
     ("cost with an unknown key", "+" + COSTS + "c = 1\n", "analyses.costs.thickness.gear4.c"),
     (
+        "cost band beyond 10 mm",
+        "+" + COSTS.replace("band = [8, 80]", "band = [1, 1e300]"),
+        "analyses.costs.thickness.gear4.band",
+    ),
+    (
+        "cost band below a whole µm",
+        "+" + COSTS.replace("band = [8, 80]", "band = [0.2, 0.4]"),
+        "analyses.costs.thickness.gear4.band",
+    ),
+    (
+        "class name longer than 64",
+        "",
+        "analyses.classes[0].name",
+        {'name = "fine"': 'name = "' + "f" * 65 + '"'},
+    ),
+    (
         "cost band reversed",
         "+" + COSTS.replace("band = [8, 80]", "band = [80, 8]"),
         "analyses.costs.thickness.gear4.band",

@@ -8,10 +8,12 @@ import pytest
 
 import tolstack as ts
 from tolstack import analysis
+from tolstack.optimum import Cost, cheapest_bands
 
 D = ts.Deviation
 PULSE = ts.TorquePulse(off=(0.005, 0.006), duration=0.01, output_dt=1e-3)
 GAPS = [[1e-5, 1e-5], [1e-5, 1e-5]]
+COST = Cost(0.1, 1.0, 5.0, 50.0)
 SMALL = ts.open_results(Path(__file__).parent.parent / "examples" / "results" / "small")
 
 
@@ -45,6 +47,11 @@ def tails_chain():
         (lambda: D(10, 0, mean_shift=6), r"`mean_shift` = 6: must lie within the half-band ±5"),
         (lambda: D(10, 0, "uniform", mean_shift=1), r"`mean_shift` = 1: must be 0 for a uniform"),
         (lambda: D(10, 0, sigma_level=0), r"`sigma_level` = 0: must be > 0"),
+        (lambda: D(10, 0, sigma_level=1e-300), r"`sigma_level` = 1e-300: must lie in \[0.1, 10\]"),
+        (
+            lambda: D.from_standard(upper=45, lower=20),
+            r"`upper` = 45.0: must be <= 0 in the standards",
+        ),
         (lambda: stage(module=0.0), r"`module` = 0.0: must be > 0"),
         (lambda: stage(module=-1), r"`module` = -1: must be > 0"),
         (lambda: stage(module=math.nan), r"`module` = nan: must be finite"),
@@ -142,6 +149,11 @@ def tails_chain():
             r"`specs` = \[\]: must be a non-empty list of Spec",
         ),
         (lambda: analysis.Spec("x", 1.0, True, 150), r"`level` = 150: must lie in \(0, 100\)"),
+        (lambda: Cost(0.1, 1.0, 10.0, 5.0), r"`high` = 5.0: must be >= `low` = 10.0 \(µm\)"),
+        (
+            lambda: cheapest_bands(ts.reference_chain(), [], {"stage9.gear4.thickness": COST}),
+            r"`costs` = 'stage9.gear4.thickness': must be one of 'stage1.gear1.thickness'",
+        ),
         (lambda: analysis.Spec("x", 1.0, "no", 95), r"`upper` = 'no': must be True \(a max\)"),
         (
             lambda: analysis.ToleranceClass("a", -5, ts.reference_chain()),

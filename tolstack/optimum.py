@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, special
 
+from tolstack import validation as check
 from tolstack.analysis import Spec, class_samples
 from tolstack.gears import Chain
 from tolstack.results import RETURN_DIFFERENCE
@@ -44,6 +45,13 @@ class Cost:
     b: float  # [cost · µm]
     low: float  # [µm]
     high: float  # [µm]
+
+    def __post_init__(self):
+        check.non_negative("a", self.a)
+        check.positive("b", self.b)
+        low, high = check.positive("low", self.low), check.finite("high", self.high)
+        if not low <= high:
+            raise ValueError(f"`high` = {self.high!r}: must be >= `low` = {self.low!r} (µm).")
 
     def __call__(self, width):
         """The cost of a band ``width`` [µm] wide (infinite for a zero band)."""
@@ -124,6 +132,14 @@ class _Problem:
     log band widths of the costed tolerances."""
 
     def __init__(self, chain: Chain, costs: dict):
+        if not isinstance(chain, Chain):
+            raise ValueError(f"`chain` = {chain!r}: must be a Chain.")
+        if not isinstance(costs, dict) or not costs:
+            raise ValueError(f"`costs` = {costs!r}: must map tolerance names to Cost.")
+        for name, cost in costs.items():
+            check.one_of("costs", name, tuple(chain.tolerance_names()))
+            if not isinstance(cost, Cost):
+                raise ValueError(f"`costs[{name!r}]` = {cost!r}: must be a Cost.")
         self.names = list(costs)
         self.costs = [costs[n] for n in self.names]
         all_names = chain.tolerance_names()

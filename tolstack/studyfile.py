@@ -185,12 +185,13 @@ _TOP = (
     "analyses",
 )
 _DEVIATION_KEYS = ("upper", "lower", "limit", "distribution", "sigma_level", "mean_shift")
-NAME = re.compile(r"[A-Za-z0-9_-]+")  # experiment (they name files) and class names
+NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")  # experiment (they name files) and class names
 # an experiment's keys that must be > 0, and the fields of SpeedStartup by the key a
 # study gives them
 _POSITIVE = ("duration", "output_dt")
 _STUDY_KEYS = {"motor_speed": "omega", "load_torque_constant": "load_torque"}
 MAX_REALIZATION_STEPS = 1e15  # about a year at the benchmark's 30 M realization-steps/s
+MAX_BAND_UM = 1e4  # a cost model's widest band [µm], 10 mm: beyond any gear tolerance
 ANALYSIS_SEEDS = 2**32  # SALib seeds numpy's legacy generator, which takes [0, 2^32)
 MAX_SOBOL_SAMPLES = 2**20  # base samples: (d + 2) 2^20 chain evaluations, gigabytes
 _POSITIONS = ", ".join((*GAP_POSITIONS, "sampled"))
@@ -363,7 +364,7 @@ class _Errors:
         """Whether ``value`` is an identifier (letters, digits, ``_`` and ``-``)."""
         if isinstance(value, str) and NAME.fullmatch(value):
             return True
-        self.add(key, value, f"must be a name of letters, digits, _ and -{why}")
+        self.add(key, value, f"must be a name of 1 to 64 letters, digits, _ and -{why}")
         return False
 
     def raise_any(self):
@@ -1066,11 +1067,12 @@ def _cost(key, spec, deviation, errors) -> Cost | None:
         band = errors.numbers(
             f"{key}.band", spec["band"], 2, "must be [narrowest, widest] band width in µm"
         )
-        if band is not None and not 0 < band[0] <= band[1]:
+        if band is not None and not 1 <= band[0] <= band[1] <= MAX_BAND_UM:
             errors.add(
                 f"{key}.band",
                 spec["band"],
-                "must be [narrowest, widest] with 0 < narrowest <= widest (µm)",
+                f"must be [narrowest, widest] with 1 <= narrowest <= widest <= {MAX_BAND_UM:g} "
+                "(µm; the optimum's bands are whole µm)",
             )
             band = None
     elif deviation.band > 0:

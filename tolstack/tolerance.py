@@ -19,6 +19,7 @@ from tolstack import validation as check
 from tolstack.sampling import clip_unit
 
 DISTRIBUTIONS = ("normal", "truncated_normal", "uniform", "triangular")
+SIGMA_LEVELS = (0.1, 10.0)  # sigma_level range: a band of 0.2 to 20 standard deviations
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,12 @@ class Deviation:
                 "must be finite."
             )
         check.one_of("distribution", self.distribution, DISTRIBUTIONS)
-        check.positive("sigma_level", self.sigma_level)
+        level = check.positive("sigma_level", self.sigma_level)
+        if not SIGMA_LEVELS[0] <= level <= SIGMA_LEVELS[1]:
+            raise ValueError(
+                f"`sigma_level` = {self.sigma_level!r}: must lie in [{SIGMA_LEVELS[0]:g}, "
+                f"{SIGMA_LEVELS[1]:g}] (standard deviations from the band's centre to its ends)."
+            )
         shift = check.finite("mean_shift", self.mean_shift)
         half = (upper - lower) / 2.0
         if shift != 0.0 and self.distribution == "uniform":
@@ -100,6 +106,12 @@ class Deviation:
         """
         upper = check.finite("upper", upper)
         lower = check.finite("lower", lower)
+        if upper > 0:
+            raise ValueError(
+                f"`upper` = {upper!r}: must be <= 0 in the standards' convention (material "
+                f"removed is negative); Deviation({upper!r}, {lower!r}) is a backlash-opening "
+                "band as given."
+            )
         return cls(upper=-lower, lower=-upper, **process)
 
     @property
