@@ -151,6 +151,15 @@ def tails_chain():
         (lambda: analysis.Spec("x", 1.0, True, 150), r"`level` = 150: must lie in \(0, 100\)"),
         (lambda: Cost(0.1, 1.0, 10.0, 5.0), r"`high` = 5.0: must be >= `low` = 10.0 \(µm\)"),
         (
+            lambda: ts.summarize([True, False, True]),
+            r"`values` = \[True, False, True\]: must be real",
+        ),
+        (
+            lambda: analysis.borgonovo_delta([1.0, 2.0], [1.0, 2.0], resamples=0),
+            r"`resamples` = 0: must be >= 2",
+        ),
+        (lambda: SMALL.to_excel("small.csv"), r"`path` = 'small.csv': must end in .xlsx"),
+        (
             lambda: cheapest_bands(ts.reference_chain(), [], {"stage9.gear4.thickness": COST}),
             r"`costs` = 'stage9.gear4.thickness': must be one of 'stage1.gear1.thickness'",
         ),

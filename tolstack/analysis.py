@@ -351,7 +351,14 @@ def borgonovo_delta(x, y, seed=0, resamples=DELTA_RESAMPLES, conf_level=0.95):
     SALib's ``balanced`` and ``step`` variants, which the report does not show, are
     left out. ``seed`` seeds the draws (numpy's ``default_rng``). Returns ``(delta,
     conf)``, or for several inputs an array of shape (d, 2)."""
-    n = np.asarray(y).size
+    x, y = check.numbers("x", x), check.numbers("y", y)
+    if x.shape[0] != y.size or y.ndim != 1:
+        raise ValueError(
+            f"`x` = array of shape {x.shape}: must have one row per value of `y` ({y.size})."
+        )
+    resamples = check.integer_at_least("resamples", resamples, 2)
+    conf_level = check.between("conf_level", conf_level, 0.0, 1.0)
+    n = y.size
     picks = np.random.default_rng(seed).integers(n, size=(resamples + 1, n))
     picks[0] = np.arange(n)  # d_hat on the sample itself
     return _bias_reduced(x, y, picks, conf_level)

@@ -473,6 +473,9 @@ class Results:
         ``pip install 'tolstack[excel]'``): one sheet per table (``samples``, the metrics
         of each experiment, ``status``, ``summary``) with engineering labels and units
         in the headers, and ``columns``: each header's id, long name and unit."""
+        path = Path(check.path("path", path))
+        if path.suffix != ".xlsx":
+            raise ValueError(f"`path` = {str(path)!r}: must end in .xlsx (an Excel workbook).")
         try:
             import openpyxl  # noqa: F401
         except ImportError:

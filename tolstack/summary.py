@@ -50,7 +50,9 @@ def summarize(values, spec: float | None = None, confidence: float = 0.95) -> pd
         ``n, mean, std, p0.135, p5, p50, p95, p99.865, max`` and, with a spec,
         ``spec, fraction_above, fraction_above_low, fraction_above_high``.
     """
-    x = np.asarray(values, dtype=float).ravel()
+    x = check.numbers("values", values)
+    if x.ndim != 1:
+        raise ValueError(f"`values` = array of shape {x.shape}: must be one-dimensional.")
     check.integer_at_least("n", x.size, 2)
     if not np.isfinite(x).all():
         raise ValueError(
