@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -509,3 +510,12 @@ def test_a_scheduler_that_cannot_be_reached_is_refused_before_the_samples(
     assert not (out / "samples.parquet").exists() and not (out / "manifest.json").exists()
     with pytest.raises(ValueError, match=r"`scheduler` = 'localhost:8786': must be 'dask'"):
         run_study(load_study(straight.path), out, scheduler="localhost:8786", progress=False)
+
+
+def test_the_report_of_a_class_run_points_to_its_study(tmp_path):
+    from tolstack.report import write_report
+
+    small = Path(__file__).parent.parent / "examples" / "results" / "small"
+    shutil.copytree(small / "classes" / "as-drawn", tmp_path / "x")
+    with pytest.raises(FolderError, match=r"holds 'small drive, class as-drawn', one class's"):
+        write_report(tmp_path / "x", progress=False)

@@ -228,6 +228,11 @@ def write_report(out, progress: bool | None = None) -> Path:
             f"{out / STUDY}: edited after the run (sha256 {study.digest[:16]}, the run's "
             f"{res.manifest['digest'][:16]}); run the edited study into a new folder."
         )
+    if res.manifest["name"] != study.name:  # "<study>, class <name>": a class run
+        raise FolderError(
+            f"{out}: holds {res.manifest['name']!r}, one class's run of a study; its report "
+            "is part of the report of the study's folder (the one with classes/ in it)."
+        )
     measured = {m for spec in study.experiments for m in spec.metrics(study.stages)}
     missing = sorted(measured - set(res.metrics.columns))
     if missing:
