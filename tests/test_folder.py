@@ -97,11 +97,16 @@ def flip_a_data_byte(path, other):
     path.write_bytes(bytes(data))
 
 
-def drop_column(path, other):
+def rewrite(path, frame=lambda f: f, stamp=lambda s: s):
+    """Write the Parquet file at ``path`` again as ``frame(table)`` with ``stamp(its
+    stamp)``: a change its page checksums cannot see."""
     table = pq.read_table(path)
-    stamp = json.loads(table.schema.metadata[b"tolstack"])
-    frame = table.to_pandas()
-    folder.write_parquet(path, frame.drop(columns=frame.columns[1]), stamp)
+    meta = json.loads(table.schema.metadata[b"tolstack"])
+    folder.write_parquet(path, frame(table.to_pandas()), stamp(meta))
+
+
+def drop_column(path, other):
+    rewrite(path, frame=lambda f: f.drop(columns=f.columns[1]))
 
 
 def unstamped(path, other):
@@ -110,19 +115,14 @@ def unstamped(path, other):
 
 def restamp(**change):
     def damage(path, other):
-        table = pq.read_table(path)
-        stamp = json.loads(table.schema.metadata[b"tolstack"]) | change
-        folder.write_parquet(path, table.to_pandas(), stamp)
+        rewrite(path, stamp=lambda s: s | change)
 
     damage.__name__ = "restamped_" + "_".join(change)
     return damage
 
 
 def edit_dt(path, other):
-    table = pq.read_table(path)
-    stamp = json.loads(table.schema.metadata[b"tolstack"])
-    stamp["dt"] *= 0.5
-    folder.write_parquet(path, table.to_pandas(), stamp)
+    rewrite(path, stamp=lambda s: s | {"dt": s["dt"] * 0.5})
 
 
 def from_the_other_run(relative):
@@ -168,11 +168,11 @@ def empty_object(path, other):
 
 
 def change_a_sample(path, other):
-    table = pq.read_table(path)
-    stamp = json.loads(table.schema.metadata[b"tolstack"])
-    frame = table.to_pandas()
-    frame.iloc[3, 0] += 1.0
-    folder.write_parquet(path, frame, stamp)
+    def change(frame):
+        frame.iloc[3, 0] += 1.0
+        return frame
+
+    rewrite(path, frame=change)
 
 
 RECOMPUTED = [
@@ -302,9 +302,7 @@ def test_open_results_names_a_damaged_file(straight, other, copy):
 
 
 def drop_status(path, other):
-    table = pq.read_table(path)
-    stamp = json.loads(table.schema.metadata[b"tolstack"])
-    folder.write_parquet(path, table.to_pandas().drop(columns="status"), stamp)
+    rewrite(path, frame=lambda f: f.drop(columns="status"))
 
 
 def drop_a_manifest_key(key):

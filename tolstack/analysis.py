@@ -43,6 +43,7 @@ ANALYSES_KEYS = (
     "class_realizations",
     "costs",
 )
+SALIB_SEEDS = 2**32  # SALib seeds numpy's legacy generator, which takes [0, 2^32)
 DELTA_RESAMPLES = 50  # bootstrap resamples of Borgonovo's delta (plain bootstrap, "raw")
 CLASS_SAMPLES = 20_000  # Monte Carlo samples per tolerance class
 KDE_ELEMENTS = 2_000_000  # kernel values of delta's density estimates held at once
@@ -87,20 +88,14 @@ class ToleranceClass:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"`name` = {self.name!r}: must be a non-empty string.")
         object.__setattr__(self, "cost", check.non_negative("cost", self.cost))
-        if not isinstance(self.chain, Chain):
-            raise ValueError(f"`chain` = {self.chain!r}: must be a Chain.")
-
-
-def _chain(chain) -> None:
-    if not isinstance(chain, Chain):
-        raise ValueError(f"`chain` = {chain!r}: must be a Chain.")
+        check.instance("chain", self.chain, Chain)
 
 
 def _seed(seed) -> int:
     """``seed`` for SALib, which seeds numpy's legacy generator: a whole number in
-    [0, 2^32)."""
+    [0, SALIB_SEEDS)."""
     seed = check.integer_at_least("seed", seed, 0)
-    if seed >= 2**32:
+    if seed >= SALIB_SEEDS:
         raise ValueError(
             f"`seed` = {seed}: must be < 2**32 (the seeds numpy's legacy generator takes)."
         )
@@ -130,14 +125,15 @@ def sobol_return_difference(
     and ``S1_distinguishable`` / ``ST_distinguishable`` (interval excludes zero); with
     ``second_order`` the ``S2`` matrix is in ``attrs["S2"]``.
     """
-    _chain(chain)
+    check.instance("chain", chain, Chain)
     n = check.integer_at_least("n", n, 2)
     if n & (n - 1):
         raise ValueError(f"`n` = {n}: must be a power of two (Saltelli's scheme).")
     if not isinstance(second_order, bool):
         raise ValueError(f"`second_order` = {second_order!r}: must be True or False.")
+    seed = _seed(seed)
     plan = problem(chain.tolerance_names())
-    u = sobol_sample.sample(plan, n, calc_second_order=second_order, seed=_seed(seed))
+    u = sobol_sample.sample(plan, n, calc_second_order=second_order, seed=seed)
     result = salib_sobol.analyze(
         plan, _return_difference(chain, u), calc_second_order=second_order, seed=seed
     )
@@ -162,7 +158,7 @@ def morris_return_difference(chain: Chain, trajectories: int = 64, seed: int = 0
     law, as their Sobol indices do. Returns ``mu_star`` [arcmin per σ of the input],
     ``mu_star_conf``, ``sigma``, one row per tolerance.
     """
-    _chain(chain)
+    check.instance("chain", chain, Chain)
     trajectories = check.integer_at_least("trajectories", trajectories, 2)
     deviations = chain.deviations()
     plan = problem(chain.tolerance_names())
@@ -457,9 +453,8 @@ def decision_table(specs, classes, simulated=None, seed: int = 0, confidence: fl
     for name, items, kind in (("specs", specs, Spec), ("classes", classes, ToleranceClass)):
         if not isinstance(items, list | tuple) or not items:
             raise ValueError(f"`{name}` = {items!r}: must be a non-empty list of {kind.__name__}.")
-        for item in items:
-            if not isinstance(item, kind):
-                raise ValueError(f"`{name}` element {item!r}: must be a {kind.__name__}.")
+        for j, item in enumerate(items):
+            check.instance(f"{name}[{j}]", item, kind)
     simulated = simulated or {}
     rows = []
     for cls in classes:

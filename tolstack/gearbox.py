@@ -214,8 +214,7 @@ class Gearbox:
         object.__setattr__(self, "stages", stages)
         object.__setattr__(self, "shafts", shafts)
         for name, kind in (("motor", Motor), ("load", Load)):
-            if not isinstance(getattr(self, name), kind):
-                raise ValueError(f"`{name}` = {getattr(self, name)!r}: must be a {kind.__name__}.")
+            check.instance(name, getattr(self, name), kind)
         gears = 2 * len(stages)
         stiffness = _per_gear("bearing_stiffness", self.bearing_stiffness, gears)
         if min(stiffness) <= 0.0:

@@ -132,14 +132,12 @@ class _Problem:
     log band widths of the costed tolerances."""
 
     def __init__(self, chain: Chain, costs: dict):
-        if not isinstance(chain, Chain):
-            raise ValueError(f"`chain` = {chain!r}: must be a Chain.")
+        check.instance("chain", chain, Chain)
         if not isinstance(costs, dict) or not costs:
             raise ValueError(f"`costs` = {costs!r}: must map tolerance names to Cost.")
         for name, cost in costs.items():
             check.one_of("costs", name, tuple(chain.tolerance_names()))
-            if not isinstance(cost, Cost):
-                raise ValueError(f"`costs[{name!r}]` = {cost!r}: must be a Cost.")
+            check.instance(f"costs[{name!r}]", cost, Cost)
         self.names = list(costs)
         self.costs = [costs[n] for n in self.names]
         all_names = chain.tolerance_names()

@@ -223,8 +223,9 @@ def _run(study, out, manifest, client, scheduler, progress, steps=None) -> dict:
         if checks:
             manifest["step_check"] = checks
         for name, check in checks.items():
-            if failure(name, check):
-                _say(f"{study.name}: warning: {failure(name, check)}")
+            warning = failure(name, check)
+            if warning:
+                _say(f"{study.name}: warning: {warning}")
         manifest["samples_sha256"] = folder.frame_digest(samples)
         _write_manifest(out, manifest)
     chunks = [

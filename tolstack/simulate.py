@@ -270,10 +270,8 @@ def checked_gaps(train, experiment, half_gaps) -> np.ndarray:
     """``half_gaps`` [m] as a float array of shape (n, stages) once ``train`` is a
     :class:`DriveTrain` (with n rows, if it has per-realization rows), ``experiment``
     an :class:`Experiment` and every gap >= 0."""
-    if not isinstance(train, DriveTrain):
-        raise ValueError(f"`train` = {train!r}: must be a DriveTrain.")
-    if not isinstance(experiment, Experiment):
-        raise ValueError(f"`experiment` = {experiment!r}: must be an Experiment.")
+    check.instance("train", train, DriveTrain)
+    check.instance("experiment", experiment, Experiment)
     stages = train.stages
     gaps = check.numbers("half_gaps", half_gaps)
     if gaps.ndim != 2 or gaps.shape[1] != stages or gaps.shape[0] < 1:

@@ -102,7 +102,7 @@ from pathlib import Path
 import numpy as np
 
 from tolstack import validation as check
-from tolstack.analysis import ANALYSES_KEYS, Spec, ToleranceClass, class_samples
+from tolstack.analysis import ANALYSES_KEYS, SALIB_SEEDS, Spec, ToleranceClass, class_samples
 from tolstack.classes import CLASS_REALIZATIONS, OPTIMUM, dynamic_experiments
 from tolstack.experiment import Experiment, SpeedStartup, Step, TorquePulse
 from tolstack.gearbox import (
@@ -192,7 +192,6 @@ _POSITIVE = ("duration", "output_dt")
 _STUDY_KEYS = {"motor_speed": "omega", "load_torque_constant": "load_torque"}
 MAX_REALIZATION_STEPS = 1e15  # about a year at the benchmark's 30 M realization-steps/s
 MAX_BAND_UM = 1e4  # a cost model's widest band [µm], 10 mm: beyond any gear tolerance
-ANALYSIS_SEEDS = 2**32  # SALib seeds numpy's legacy generator, which takes [0, 2^32)
 MAX_SOBOL_SAMPLES = 2**20  # base samples: (d + 2) 2^20 chain evaluations, gigabytes
 _POSITIONS = ", ".join((*GAP_POSITIONS, "sampled"))
 
@@ -946,7 +945,7 @@ def _analyses(table, chain, written, metrics, method, errors):
             "must be a power of two for sampling method 'sobol' (the class runs share it)",
         )
     costs = _costs(table.get("costs", {}), chain, errors)
-    seed = errors.integer("analyses.seed", table.get("seed", 0), 0, ANALYSIS_SEEDS - 1)
+    seed = errors.integer("analyses.seed", table.get("seed", 0), 0, SALIB_SEEDS - 1)
     n = errors.integer(
         "analyses.sobol_samples", table.get("sobol_samples", 1024), 2, MAX_SOBOL_SAMPLES
     )
@@ -1104,6 +1103,20 @@ def memory_bytes() -> int:
     return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
 
 
+def _sample_bytes(study: Study, n: int) -> int:
+    """Bytes of the sample table of ``n`` realizations: inputs, their deviations in µm
+    and per stage the backlash, gaps and return differences."""
+    return n * (2 * study.dimensions + 6 * study.stages + 2) * 8
+
+
+def _steps(study: Study, experiment: Experiment) -> int:
+    """RK4 steps of ``experiment`` at the study's step (``"auto"``: as ``stable_dt``,
+    which the check can only lengthen); a step ``step_for`` refuses raises its error."""
+    given = study.step if isinstance(study.step, float) else None
+    dt = step_for(study.train, experiment, given)
+    return experiment.output_points * round(experiment.output_dt / dt)
+
+
 def _check_class_size(study: Study, errors) -> None:
     """Refuse class runs (``[analyses] class_realizations`` of each class through the
     dynamic specs' experiments) beyond the machine's memory or ``MAX_REALIZATION_STEPS``."""
@@ -1112,14 +1125,10 @@ def _check_class_size(study: Study, errors) -> None:
     if not classes or not names:
         return
     n = study.analyses.get("class_realizations", CLASS_REALIZATIONS)
-    given = study.step if isinstance(study.step, float) else None
-    work = 0
-    for spec in study.experiments:
-        if spec.name in names:
-            experiment = spec.experiment
-            dt = step_for(study.train, experiment, given)
-            work += n * classes * experiment.output_points * round(experiment.output_dt / dt)
-    need = n * (2 * study.dimensions + 6 * study.stages + 2) * 8
+    work = sum(
+        n * classes * _steps(study, s.experiment) for s in study.experiments if s.name in names
+    )
+    need = _sample_bytes(study, n)
     if need > memory_bytes() or work > MAX_REALIZATION_STEPS:
         errors.add(
             "analyses.class_realizations",
@@ -1135,12 +1144,12 @@ def _check_size(study: Study, errors) -> None:
     memory, the kept traces beyond it, or more than ``MAX_REALIZATION_STEPS``."""
     memory = memory_bytes()
     realizations = study.realizations
-    columns = 2 * study.dimensions + 6 * study.stages + 2
-    if realizations * columns * 8 > memory:
+    if _sample_bytes(study, realizations) > memory:
         errors.add(
             "sampling.n",
             study.n,
-            f"{realizations:.3g} realizations need about {_bytes(realizations * columns * 8)} "
+            f"{realizations:.3g} realizations need about "
+            f"{_bytes(_sample_bytes(study, realizations))} "
             f"for their samples alone, more than this machine's {_bytes(memory)}: lower it",
         )
         return
@@ -1148,13 +1157,11 @@ def _check_size(study: Study, errors) -> None:
     for i, spec in enumerate(study.experiments):
         experiment, key = spec.experiment, f"experiments[{i}]"
         points = experiment.output_points + 1
-        given = study.step if isinstance(study.step, float) else None  # "auto": as stable_dt
         try:
-            dt = step_for(study.train, experiment, given)
+            steps = _steps(study, experiment)
         except ValueError as exc:
             errors.add("run.step", study.step, str(exc).split(": ", 1)[1].rstrip("."))
             return
-        steps = experiment.output_points * round(experiment.output_dt / dt)
         channels = set(study.traces if study.trace_realizations else ())
         channels |= {experiment.response_channel(study.stages)} - {None}
         chunk = min(study.chunk, realizations) * len(channels) * points * 8

@@ -179,11 +179,7 @@ class DriveTrain:
                 "mesh_damping",
                 check.array("mesh_damping", value, value.shape, "non_negative"),
             )
-        rows = {}
-        for name in (*_VECTOR_FIELDS, "mesh_damping"):
-            value = getattr(self, name)
-            if value is not None and value.ndim == 2:
-                rows.setdefault(value.shape[0], name)
+        rows = self._row_counts()
         if len(rows) > 1:
             (a, first), (b, second) = list(rows.items())[:2]
             raise ValueError(
@@ -235,9 +231,16 @@ class DriveTrain:
     @property
     def realizations(self) -> int | None:
         """Number of per-realization rows, or None when every field is one value."""
-        fields = [getattr(self, f) for f in _VECTOR_FIELDS] + [self.mesh_damping]
-        rows = {v.shape[0] for v in fields if v is not None and v.ndim == 2}
-        return rows.pop() if rows else None  # one count: __post_init__ checks it
+        return next(iter(self._row_counts()), None)  # one count: __post_init__ checks it
+
+    def _row_counts(self) -> dict[int, str]:
+        """Each number of per-realization rows given -> the first field given with it."""
+        rows = {}
+        for name in (*_VECTOR_FIELDS, "mesh_damping"):
+            value = getattr(self, name)
+            if value is not None and value.ndim == 2:
+                rows.setdefault(value.shape[0], name)
+        return rows
 
     def parameters(self, n: int) -> np.ndarray:
         """Kernel parameter rows, shape (n, layout.parameters(N).size), SI units;

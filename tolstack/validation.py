@@ -79,6 +79,14 @@ def path(field: str, value):
     return value
 
 
+def instance(field: str, value, kind: type):
+    """Return ``value`` if it is a ``kind``."""
+    if not isinstance(value, kind):
+        article = "an" if kind.__name__[0] in "AEIOU" else "a"
+        _fail(field, value, f"must be {article} {kind.__name__}")
+    return value
+
+
 def one_of(field: str, value, choices) -> str:
     """Return ``value`` if it is one of ``choices``."""
     if value not in choices:
