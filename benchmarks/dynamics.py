@@ -11,11 +11,12 @@ peak shows that memory does not grow with the steps).
 
 Against the hand-written C version (``c_kernel.c`` through ``c_reference.py``, gcc
 ``-O3 -march=native -ffast-math``, OpenMP over the same threads) when gcc is present:
-three rounds, each timing both back to back (each side's best of 3 calls), and the
-median of the three rounds' ratios is printed. The fraction of the machine's FP64 peak
-takes ``FLOPS_PER_STEP`` flops per realization-step and a peak of 2 FMA units x the
-vector width (8 doubles with AVX-512, 4 with AVX2) x 2 flops per cycle and core, at the
-clock /proc/cpuinfo gives.
+tolstack's kernel on the same arrays, 15 pairs of calls back to back (the side that goes
+first alternating), and the median of the pairs' ratios is printed, with
+``ts.simulate``'s rate on the same problem beside it.
+The fraction of the machine's FP64 peak takes ``FLOPS_PER_STEP`` flops per
+realization-step and a peak of 2 FMA units x the vector width (8 doubles with AVX-512,
+4 with AVX2) x 2 flops per cycle and core, at the clock /proc/cpuinfo gives.
 """
 
 # isort: off
@@ -109,14 +110,42 @@ def solve_ivp_rate(dt):
     return round(exp.duration / dt) / elapsed, sol.nfev
 
 
-def versus_c(n, repeats=3):
-    """``(tolstack rate, C rate, median of the per-round ratios, C description,
-    agreement, counts)``, timed back to back in this process; None when gcc is missing.
-    ``agreement``: the largest relative difference between the two of the load angle
-    and of each continuous kernel metric (both compute the metrics at every step);
-    ``counts``: how many realizations differ in a contact-loss or impact count, and by
-    at most how many events (the C side's fast-math moves a deflection that starts
-    exactly at the gap's edge by an ulp, which can count one event more)."""
+def _kernel_switches(load, dt, steps, every) -> tuple:
+    """The kernel's arguments between ``params`` and ``out`` for the C version's problem:
+    the reference drive's switches (rectangular mesh, dead zone, fixed motor), the load
+    steps, the step and the load angle as the one channel kept, as the C version does."""
+    from tolstack.kernel import layout
+
+    switches = (layout.MESH_RECTANGULAR, 1, layout.BACKLASH_DEAD_ZONE, layout.MOTOR_FIXED)
+    excitation = (0.0, np.zeros((0, 4)), 0.0, load)
+    return (*switches, *excitation, dt, steps, every, np.array([layout.channels(2).angle + 5]))
+
+
+def _kernel_outputs(n, steps, every) -> tuple:
+    """Fresh ``out, metrics, status`` of the kernel for ``n`` realizations."""
+    from tolstack.kernel import layout
+
+    out = np.empty((n, 1, steps // every + 1))
+    return out, np.empty((n, layout.metrics(2).size)), np.empty(n, np.int8)
+
+
+def versus_c(n, pairs=15):
+    """``(tolstack rate, C rate, median ratio, C description, agreement, counts,
+    simulate rate)``, timed back to back in this process; None when gcc is missing.
+
+    Both kernels run on the same arrays (``c_reference.benchmark_problem``) with the
+    same threads, in ``pairs`` pairs of calls made one right after the other, the side
+    that goes first alternating from pair to pair; the ratio is the median of the pairs'
+    ratios (this machine's speed drifts by a third within a minute, which a pair of
+    calls a quarter of a second apart does not see). tolstack's side is its kernel
+    (``tolstack.kernel.ensemble.integrate``), as the C side is; ``simulate rate`` is
+    :func:`tolstack.simulate` on the same problem (best of 3), which adds its checks,
+    the eigen-solve of the step's limit and the labelled xarray result. ``agreement``:
+    the largest relative difference between the two of the load angle and of each
+    continuous kernel metric (both compute the metrics at every step); ``counts``: how
+    many realizations differ in a contact-loss or impact count, and by at most how many
+    events (the C side's fast-math moves a deflection that starts exactly at the gap's
+    edge by an ulp, which can count one event more)."""
     import c_reference
 
     from tolstack.simulate import kernel_metrics
@@ -128,33 +157,50 @@ def versus_c(n, repeats=3):
     x0, params, load, dt, steps, every = c_reference.benchmark_problem(n)
     out = np.empty((n, steps // every + 1))
     c_reference.integrate(lib, x0[:2], params[:2], load, dt, every, every, np.empty((2, 2)))
+    from tolstack.kernel.ensemble import integrate as kernel
+
+    switches = _kernel_switches(load, dt, steps, every)
+    outputs = _kernel_outputs(n, steps, every)
+    kernel_out, kernel_metrics_out = outputs[:2]
+
+    def kernel_call():
+        kernel((0, 1), x0, params, *switches, *outputs)
+
+    kernel_call()  # compiled or loaded from the cache
     ts.simulate(train, exp, gaps[:2], gap_position="drive", channels=())
     threads = numba.get_num_threads()
-    rates = []
-    for _ in range(repeats):  # a round: each side's best of 3 calls, one side after the other
-        seconds, ds = _best(
-            lambda: ts.simulate(train, exp, gaps, gap_position="drive", channels=("theta5",))
-        )
-        c_seconds, metrics = _best(
-            lambda: c_reference.integrate(lib, x0, params, load, dt, steps, every, out, threads)
-        )
-        rates.append((n * ds.attrs["steps"] / seconds, n * steps / c_seconds))
-    ratios = sorted(a / b for a, b in rates)
+    sides = {
+        "tolstack": kernel_call,
+        "C": lambda: c_reference.integrate(lib, x0, params, load, dt, steps, every, out, threads),
+    }
+    rates = {name: [] for name in sides}
+    for pair in range(pairs):
+        for name in sorted(sides, reverse=pair % 2 == 1):
+            seconds, result = _best(sides[name], repeats=1)
+            rates[name].append(n * steps / seconds)
+            if name == "C":
+                metrics = result
+    seconds, _ = _best(
+        lambda: ts.simulate(train, exp, gaps, gap_position="drive", channels=("theta5",))
+    )
+    ratios = np.array(rates["tolstack"]) / np.array(rates["C"])
     named = {
-        name: (ds[name].values, metrics[:, k]) for name, (k, _, _) in kernel_metrics(2).items()
+        name: (kernel_metrics_out[:, k], metrics[:, k])
+        for name, (k, _, _) in kernel_metrics(2).items()
     }
     events = [name for name in named if name.startswith(("contact_losses", "impacts"))]
-    pairs = [(ds.theta5.values, out)] + [v for name, v in named.items() if name not in events]
+    pairs = [(kernel_out[:, 0], out)] + [v for name, v in named.items() if name not in events]
     agreement = max(np.abs(a - b).max() / np.abs(a).max() for a, b in pairs)
     apart = np.abs([named[name][0] - named[name][1] for name in events])
     counts = (np.count_nonzero(apart.max(axis=0)), int(apart.max()))
     return (
-        np.median([a for a, _ in rates]),
-        np.median([b for _, b in rates]),
-        ratios[1],
+        np.median(rates["tolstack"]),
+        np.median(rates["C"]),
+        np.median(ratios),
         lib.description,
         agreement,
         counts,
+        n * steps / seconds,
     )
 
 
@@ -166,21 +212,16 @@ def versus_two_stage(n, repeats=3):
     import c_reference
     import two_stage_kernel
 
-    from tolstack.kernel import layout
     from tolstack.kernel.ensemble import integrate as n_stage
 
     x0, params, load, dt, steps, every = c_reference.benchmark_problem(n)
-    switches = (layout.MESH_RECTANGULAR, 1, layout.BACKLASH_DEAD_ZONE, layout.MOTOR_FIXED)
-    excitation = (0.0, np.zeros((0, 4)), 0.0, load)
-    load_angle = np.array([layout.channels(2).angle + 5])
-    args = (*switches, *excitation, dt, steps, every, load_angle)
+    args = _kernel_switches(load, dt, steps, every)
     outputs = {}
     for name, call in (
         ("n", lambda *a: n_stage((0, 1), *a)),
         ("two", two_stage_kernel.integrate),
     ):
-        out = np.empty((n, 1, steps // every + 1))
-        metrics, status = np.empty((n, layout.metrics(2).size)), np.empty(n, np.int8)
+        out, metrics, status = _kernel_outputs(n, steps, every)
         call(x0[:2], params[:2], *args, out[:2], metrics[:2], status[:2])  # compiled
         outputs[name] = (call, out, metrics, status)
     rates = []
@@ -306,13 +347,14 @@ def main():
     )
     compared = versus_c(REALIZATIONS)
     if compared is not None:
-        mine, c_rate, ratio, description, agreement, counts = compared
+        mine, c_rate, ratio, description, agreement, counts, simulate_rate = compared
         print(
             f"  vs hand-written C    {c_rate / 1e6:8.2f} M realization-steps/s ({description}); "
-            f"tolstack {mine / 1e6:.2f} M/s, {ratio:.2f}x the C version (median of 3 rounds "
-            f"back to back, each side's best of 3 calls); load angle and metrics agree to "
-            f"{agreement:.1e} relative, event counts differ in {counts[0]} of {REALIZATIONS} "
-            f"realizations, by at most {counts[1]}"
+            f"tolstack's kernel {mine / 1e6:.2f} M/s on the same arrays: {ratio:.2f}x the C "
+            f"version (median of 15 pairs of calls back to back, the first side "
+            f"alternating); ts.simulate on the same problem {simulate_rate / 1e6:.2f}"
+            f" M/s; load angle and metrics agree to {agreement:.1e} relative, event counts "
+            f"differ in {counts[0]} of {REALIZATIONS} realizations, by at most {counts[1]}"
         )
     n_rate, two_rate, ratio, identical = versus_two_stage(REALIZATIONS)
     print(

@@ -1,4 +1,4 @@
-"""A kernel change measured against the kernel as it is, in one process.
+"""A kernel change measured against the kernel as it is, in one process and one thread.
 
 Copy any of ``tolstack/kernel/{ensemble,friction,mesh,excitation}.py`` into a folder
 (the layout is shared with the Python side, so it stays), edit the copies, and run::
@@ -6,14 +6,18 @@ Copy any of ``tolstack/kernel/{ensemble,friction,mesh,excitation}.py`` into a fo
     .venv/bin/python benchmarks/kernel_ab.py FOLDER [--experiment startup] [--pairs 7]
 
 The kernel is compiled twice, once from ``tolstack/kernel`` (A) and once with the
-folder's copies in place of the modules they replace (B, not cached), and the default
-study's drive runs 64 realizations through the experiment with each in turn, ``--pairs``
-times (A first in even pairs, B first in odd ones). This machine's speed swings by a
-third from one minute to the next; the ratio of the two calls of a pair, made seconds
-apart, is what a change is judged by (an unchanged copy gives 0.77-1.22 a pair, the
-median of 8 within about 5 % of 1).
-It prints each side's rates, each pair's ratio B/A and the largest difference of the
-load angle between them (0: the same numbers bit for bit).
+folder's copies in place of the modules they replace (B, not cached). One chunk of
+``LANES`` of the default study's sampled realizations (their tolerances, mesh stiffness
+and load friction, as ``make study`` runs them) goes through the experiment at the
+study's checked step with each side's chunk loop (``_chunk``, what one thread of
+``integrate`` runs) called directly in this thread, ``--pairs`` times, A first in even
+pairs and B first in odd ones. The machine's speed swings by a third from one minute to
+the next; the ratio of the two calls of a pair, made seconds apart on one core, is what
+a change is judged by: an unchanged copy gives 0.97-1.03 a pair (through the two
+threads of ``simulate`` it had given 0.77-1.22).
+It prints each side's seconds, each pair's ratio A/B (above 1: B is faster) and the
+largest difference of the traces and metrics between them (0: the same numbers bit for
+bit).
 """
 
 import argparse
@@ -26,18 +30,18 @@ from pathlib import Path
 import numpy as np
 
 import tolstack as ts
+from tolstack import results as folder
 from tolstack.kernel import ensemble
 from tolstack.studyfile import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = ROOT / "tolstack" / "kernel"
 DT = 6.49e-6  # s, the default study's checked step (6.49 µs)
-REALIZATIONS = 64
 HELPERS = ("excitation", "friction", "mesh")  # the jitted modules ensemble.py imports
 
 
-def variant_integrate(folder: Path):
-    """``integrate`` compiled from ``tolstack/kernel`` with ``folder``'s copies in place."""
+def variant(folder: Path):
+    """The kernel module compiled from ``tolstack/kernel`` with ``folder``'s copies in place."""
     replaced = {p.stem for p in folder.glob("*.py")}
     unknown = replaced - {"ensemble", *HELPERS}
     if unknown:
@@ -54,52 +58,85 @@ def variant_integrate(folder: Path):
         module.__file__ = str(path)
         sys.modules[spec.name] = module
         exec(compile(source, str(path), "exec"), module.__dict__)
-    return sys.modules["tolstack.kernel.b_ensemble"].integrate
+    return sys.modules["tolstack.kernel.b_ensemble"]
+
+
+def kernel_arguments(experiment_name: str, duration: float) -> tuple:
+    """The arguments :func:`tolstack.simulate` gives the kernel's ``integrate`` for one
+    chunk of the default study's sampled realizations through ``experiment_name``,
+    ``duration`` s long, keeping the load angle (recorded by a stand-in for it; the
+    result ``simulate`` then labels is never read)."""
+    study = load_study(ROOT / "studies" / "tolerance.toml")
+    samples = study.samples().iloc[len(study.cases) :][: ensemble.LANES]
+    spec = study.experiment(experiment_name)
+    if experiment_name == "pulse":
+        experiment = ts.TorquePulse(
+            torque=1.0, on=(0.0, 0.001), off=(2.0, 2.001), duration=duration, output_dt=5e-4
+        )
+    else:
+        experiment = ts.SpeedStartup(omega=0.10472, duration=duration, output_dt=5e-4)
+    simulate = importlib.import_module("tolstack.simulate")  # the module, not the function
+    recorded = []
+    simulate.integrate = lambda *arguments: recorded.append(arguments)
+    try:
+        ts.simulate(
+            study.train_for(samples),
+            experiment,
+            folder.half_gaps(samples),
+            gap_position=study.gap_positions(spec, samples),
+            dt=DT,
+            channels=("theta5",),
+        )
+    finally:
+        simulate.integrate = ensemble.integrate
+    return recorded[0]
+
+
+def run_chunk(module, arguments) -> tuple[float, list]:
+    """Seconds of ``module._chunk`` on the recorded arguments, and its outputs."""
+    stages, x0, params, *switches = arguments[:-3]
+    outputs = [np.empty_like(a) for a in arguments[-3:]]
+    start = time.perf_counter()
+    module._chunk(stages, x0, params, 0, *switches, *outputs)
+    return time.perf_counter() - start, outputs
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path, help="edited copies of tolstack/kernel modules")
     parser.add_argument("--experiment", choices=("pulse", "startup"), default="pulse")
-    parser.add_argument("--duration", type=float, default=15.0, help="simulated seconds")
+    parser.add_argument(
+        "--duration", type=float, default=15.0, help="simulated s (the study: pulse 15, startup 50)"
+    )
     parser.add_argument("--pairs", type=int, default=5)
     args = parser.parse_args()
-    train = load_study(ROOT / "studies" / "tolerance.toml").train
-    if args.experiment == "pulse":
-        experiment = ts.TorquePulse(
-            torque=1.0, on=(0.0, 0.001), off=(2.0, 2.001), duration=args.duration, output_dt=5e-4
-        )
-    else:
-        experiment = ts.SpeedStartup(omega=0.10472, duration=args.duration, output_dt=5e-4)
-    gaps = np.random.default_rng(0).uniform(10e-6, 30e-6, (REALIZATIONS, 2))
-    simulate = importlib.import_module("tolstack.simulate")  # the module, not the function
-    sides = {"A": ensemble.integrate, "B": variant_integrate(args.folder)}
-    for name, kernel in sides.items():
-        simulate.integrate = kernel
+    arguments = kernel_arguments(args.experiment, args.duration)
+    sides = {"A": ensemble, "B": variant(args.folder)}
+    for name, module in sides.items():
         start = time.perf_counter()
-        ts.simulate(train, experiment, gaps[:2], channels=(), dt=DT)
-        print(f"{name}: first call (compile or cache) {time.perf_counter() - start:.1f} s")
-    rates = {name: [] for name in sides}
-    theta5 = {}
+        run_chunk(module, arguments)
+        print(f"{name}: first call (compile or cache, one run) {time.perf_counter() - start:.1f} s")
+    seconds = {name: [] for name in sides}
+    outputs = {}
     for pair in range(args.pairs):
-        for name, kernel in sorted(sides.items(), reverse=pair % 2 == 1):
-            simulate.integrate = kernel
-            start = time.perf_counter()
-            ds = ts.simulate(train, experiment, gaps, channels=("theta5",), dt=DT)
-            seconds = time.perf_counter() - start
-            rates[name].append(REALIZATIONS * ds.attrs["steps"] / seconds / 1e6)
-            theta5[name] = ds.theta5.values
-    simulate.integrate = ensemble.integrate
-    for name, r in rates.items():
-        print(f"{name}: " + " ".join(f"{x:.1f}" for x in r) + " M realization-steps/s")
-    ratios = np.array(rates["B"]) / np.array(rates["A"])
+        for name, module in sorted(sides.items(), reverse=pair % 2 == 1):
+            elapsed, outputs[name] = run_chunk(module, arguments)
+            seconds[name].append(elapsed)
+    steps = ensemble.LANES * arguments[-6]  # n_steps
+    for name, s in seconds.items():
+        print(
+            f"{name}: " + " ".join(f"{x:.2f}" for x in s) + f" s ({steps / np.median(s) / 1e6:.1f}"
+            " M realization-steps/s on one thread)"
+        )
+    ratios = np.array(seconds["A"]) / np.array(seconds["B"])
     print(
-        "B/A per pair: " + " ".join(f"{x:.2f}" for x in ratios), f"(median {np.median(ratios):.2f})"
+        "A/B per pair: " + " ".join(f"{x:.3f}" for x in ratios), f"(median {np.median(ratios):.3f})"
     )
-    a, b = theta5["A"], theta5["B"]
-    print(
-        f"load angle: largest difference {np.max(np.abs(a - b)) / np.max(np.abs(a)):.2g} relative"
+    difference = max(
+        np.nanmax(np.abs(a - b)) / max(np.nanmax(np.abs(a)), 1e-300)
+        for a, b in zip(outputs["A"][:2], outputs["B"][:2], strict=True)
     )
+    print(f"traces and metrics: largest difference {difference:.2g} relative")
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ _state_size = njit(inline="always", **OPTIONS)(L.state_size)
 
 Rows = namedtuple(
     "Rows",
-    "state stage_input slope slope_sum aux p r metric prev rate stiff torque friction fourier "
+    "state stage_input slope slope_sum aux p r metric prev stiff torque friction fourier "
     "state_size",
 )
 
@@ -73,9 +73,8 @@ def _rows(n):
     k); the weighted sum of the stages' slopes so far; per stage the mesh deflection,
     force and contact of the stage (``aux``, 3n rows); the parameters; the reciprocal
     inertias and masses; the running metrics; per stage the contact at the previous
-    step, the deflection rate and the mesh stiffness (of the constant and Fourier
-    models); per shaft its torque; per
-    rotation the smoothed sign ``tanh(w / w_s)`` of its speed; the Fourier
+    step and the mesh stiffness (of the constant and Fourier models); per shaft its
+    torque; per rotation the smoothed sign ``tanh(w / w_s)`` of its speed; the Fourier
     coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows from
     ``fourier``); ``state_size`` is the state's length, ``8n + 4``."""
     x = _state_size(n)
@@ -88,8 +87,7 @@ def _rows(n):
     r = p + _parameters(n).size
     metric = r + _dof(n)  # reciprocals: 2n + 2 inertias, 2n masses
     prev = metric + _metrics(n).size
-    rate = prev + n
-    stiff = rate + n
+    stiff = prev + n
     torque = stiff + n
     friction = torque + n + 1
     fourier = friction + _rotations(n)
@@ -103,7 +101,6 @@ def _rows(n):
         r,
         metric,
         prev,
-        rate,
         stiff,
         torque,
         friction,
@@ -236,7 +233,7 @@ def rhs(
                 f, contact = dead_zone_force(delta, rate, k, c, W[_at(X.p + P.b + s, ln)])
             else:
                 f, contact = linear_force(delta, rate, k, c)
-            W[_at(X.aux + s, ln)], W[_at(X.rate + s, ln)] = delta, rate
+            W[_at(X.aux + s, ln)] = delta
             W[_at(X.aux + ns + s, ln)], W[_at(X.aux + 2 * ns + s, ln)] = f, contact
         for j in range(ns + 1):
             a = 2 * j
@@ -314,13 +311,23 @@ def _stage(stages, W, h, weight, first):
 
 @njit(inline="always", **OPTIONS)
 def _advance(stages, W, sixth):
-    """``state += dt/6 (slope_sum + b_4 k_4)`` and ``stage_input = state`` for the next
-    step."""
+    """``state += dt/6 (slope_sum + b_4 k_4)``, components below ``L.TINY`` flushed to
+    zero, and ``stage_input = state`` for the next step.
+
+    Such components are physically zero. A decaying one (a gear in the gap coming to
+    rest) would otherwise sink into subnormal numbers, on which x86 arithmetic is a
+    hundred times slower: on the default study, flushed only at output points, the gear
+    centres, their speeds and the first pinion's angle and speed sank from above 1e-200
+    to subnormal within the 77 steps between two of them. Flushed every step, none
+    appears (1.13-1.15x on the default study's experiments, as fast as the CPU's
+    flush-to-zero mode; README, Performance). NaN is kept (``abs(NaN) < TINY`` is
+    false) for the output step's check."""
     X = _rows(len(stages))
     for j in range(X.state_size * LANES):
         x = W[X.state * LANES + j] + sixth * (
             W[X.slope_sum * LANES + j] + RK4_B[3] * W[X.slope * LANES + j]
         )
+        x = 0.0 if abs(x) < L.TINY else x
         W[X.state * LANES + j] = x
         W[X.stage_input * LANES + j] = x
 
@@ -403,12 +410,7 @@ def _chunk(
 
 @njit(**OPTIONS)
 def _output(stages, W, failed, channels, out, lo, width, k):
-    """At an output step: check each lane, write its channels (NaN once failed) and
-    flush tiny state components.
-
-    Components below ``L.TINY`` are physically zero; a decaying one (a disengaged gear
-    coming to rest) would otherwise sink into subnormal numbers, on which x86
-    arithmetic is a hundred times slower."""
+    """At an output step: check each lane and write its channels (NaN once failed)."""
     ns = len(stages)
     X = _rows(ns)
     for ln in range(width):
@@ -424,10 +426,6 @@ def _output(stages, W, failed, channels, out, lo, width, k):
                         failed[ln] = L.DIVERGED
         for j in range(channels.shape[0]):
             out[lo + ln, j, k] = np.nan if failed[ln] else W[_at(_row(stages, channels[j]), ln)]
-    for j in range(X.state_size * LANES):
-        if abs(W[X.state * LANES + j]) < L.TINY:
-            W[X.state * LANES + j] = 0.0
-            W[X.stage_input * LANES + j] = 0.0
 
 
 @njit(**OPTIONS)

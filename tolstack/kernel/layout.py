@@ -100,5 +100,5 @@ MOTOR_FIXED, MOTOR_SPEED, MOTOR_TORQUE = 0, 1, 2
 # status per realization, and its label (tolstack.results reads these without numba)
 OK, NON_FINITE, DIVERGED = 0, 1, 2
 STATUS = ("ok", "non-finite", "diverged")
-TINY = 1e-200  # state components below this are flushed to zero at output steps
+TINY = 1e-200  # state components below this are flushed to zero after every step
 DIVERGED_DEFLECTION = 1e-3  # m: a mesh deflection beyond this is not elastic any more
