@@ -1,6 +1,8 @@
 """The kernel as it was before trains of N stages (commit 6321e3d), kept verbatim but for
 its layout import as the yardstick of ``dynamics.py``: the N-stage kernel at N = 2 must
-give its numbers bit for bit at its speed.
+give its numbers bit for bit at its speed on the benchmark's problem. (The N-stage
+kernel flushes tiny state components after every step, this one at output points only;
+on the benchmark's problem none comes near, elsewhere the two can differ.)
 
 Fixed-step RK4 of the 10-DOF two-stage train over an ensemble of realizations.
 
