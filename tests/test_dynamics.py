@@ -231,6 +231,19 @@ def test_bit_identical_for_thread_counts_and_permutations():
         np.testing.assert_array_equal(one[c].values[perm], shuffled[c].values)
 
 
+def test_tiny_state_components_are_zero_after_every_step():
+    """Gears coming to rest in the gap decay towards zero; the kernel sets a component
+    below ``L.TINY`` to zero after every step, so no output point holds one (flushed
+    only at output points, after the channels were written, 350 of these traces did)."""
+    exp = ts.TorquePulse(torque=1.0, on=(0.0, 0.001), off=(0.1, 0.101), duration=1.0)
+    gaps = np.linspace(10e-6, 30e-6, 16)[:, None] * np.ones((1, 2))
+    ds = ts.simulate(ts.reference_drive(), exp, gaps, dt=6.49e-6, channels=STATE)
+    x = np.stack([ds[c].values for c in STATE])
+    centres = x[STATE.index("y1") : STATE.index("y4") + 1]
+    assert np.isfinite(x).all() and (centres == 0.0).any()  # some came to rest, flushed
+    assert not ((x != 0.0) & (np.abs(x) < L.TINY)).any()
+
+
 def test_adams_step_at_hand_computed_points():
     # STEP(x, 0, 0, 0.001, 1): D = x / 0.001, value D^2 (3 - 2 D)
     for x, expected in (
