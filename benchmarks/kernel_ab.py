@@ -13,8 +13,8 @@ study's checked step with each side's chunk loop (``_chunk``, what one thread of
 ``integrate`` runs) called directly in this thread, ``--pairs`` times, A first in even
 pairs and B first in odd ones. The machine's speed swings by a third from one minute to
 the next; the ratio of the two calls of a pair, made seconds apart on one core, is what
-a change is judged by: an unchanged copy gives 0.97-1.03 a pair (through the two
-threads of ``simulate`` it had given 0.77-1.22).
+a change is judged by: an unchanged copy gives 0.95-1.06 a pair, the median of 8
+within 1 % of 1 (through the two threads of ``simulate`` it had given 0.77-1.22).
 It prints each side's seconds, each pair's ratio A/B (above 1: B is faster) and the
 largest difference of the traces and metrics between them (0: the same numbers bit for
 bit).
@@ -36,7 +36,7 @@ from tolstack.studyfile import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = ROOT / "tolstack" / "kernel"
-DT = 6.49e-6  # s, the default study's checked step (6.49 µs)
+DT = 5e-4 / 77  # s, the default study's checked step: 77 steps an output interval
 HELPERS = ("excitation", "friction", "mesh")  # the jitted modules ensemble.py imports
 
 
