@@ -148,6 +148,7 @@ def versus_c(n, pairs=15):
     edge by an ulp, which can count one event more)."""
     import c_reference
 
+    from tolstack.kernel.ensemble import integrate as kernel
     from tolstack.simulate import kernel_metrics
 
     lib = c_reference.compile()
@@ -157,8 +158,6 @@ def versus_c(n, pairs=15):
     x0, params, load, dt, steps, every = c_reference.benchmark_problem(n)
     out = np.empty((n, steps // every + 1))
     c_reference.integrate(lib, x0[:2], params[:2], load, dt, every, every, np.empty((2, 2)))
-    from tolstack.kernel.ensemble import integrate as kernel
-
     switches = _kernel_switches(load, dt, steps, every)
     outputs = _kernel_outputs(n, steps, every)
     kernel_out, kernel_metrics_out = outputs[:2]

@@ -40,15 +40,15 @@ DT = 5e-4 / 77  # s, the default study's checked step: 77 steps an output interv
 HELPERS = ("excitation", "friction", "mesh")  # the jitted modules ensemble.py imports
 
 
-def variant(folder: Path):
-    """The kernel module compiled from ``tolstack/kernel`` with ``folder``'s copies in place."""
-    replaced = {p.stem for p in folder.glob("*.py")}
+def variant(copies: Path):
+    """The kernel module compiled from ``tolstack/kernel``, the modules in ``copies`` replaced."""
+    replaced = {p.stem for p in copies.glob("*.py")}
     unknown = replaced - {"ensemble", *HELPERS}
     if unknown:
-        raise SystemExit(f"{folder}: {sorted(unknown)}: only {['ensemble', *HELPERS]} can vary")
+        raise SystemExit(f"{copies}: {sorted(unknown)}: only {['ensemble', *HELPERS]} can vary")
     order = [m for m in HELPERS if m in replaced]
     for name in [*order, "ensemble"]:
-        path = folder / f"{name}.py" if name in replaced else KERNEL / f"{name}.py"
+        path = copies / f"{name}.py" if name in replaced else KERNEL / f"{name}.py"
         source = path.read_text().replace("cache=True", "cache=False")
         source = source.replace('"cache": True', '"cache": False')
         for other in order:
