@@ -13,6 +13,7 @@ from scipy import integrate, linalg
 import tolstack as ts
 from tests import reference_model as ref
 from tolstack.kernel import layout as L
+from tolstack.kernel.ensemble import CACHE_LINE, _cache_aligned_zeros
 from tolstack.kernel.ensemble import integrate as kernel_integrate
 from tolstack.kernel.excitation import adams_step
 from tolstack.simulate import kernel_metrics
@@ -242,6 +243,23 @@ def test_tiny_state_components_are_zero_after_every_step():
     centres = x[STATE.index("y1") : STATE.index("y4") + 1]
     assert np.isfinite(x).all() and (centres == 0.0).any()  # some came to rest, flushed
     assert not ((x != 0.0) & (np.abs(x) < L.TINY)).any()
+
+
+@numba.njit
+def _numba_alignment(size):
+    """Bytes past a cache line at which numba's own ``np.zeros(size)`` starts."""
+    return np.zeros(size).ctypes.data % 64
+
+
+def test_every_workspace_starts_on_a_cache_line():
+    """numba aligns its arrays to 32 bytes; a workspace on the second half of a cache
+    line splits every 8-lane row access across two lines (the same chunk 1.4-1.5x
+    slower). The kernel's workspace starts on a line whatever the allocator does."""
+    sizes = range(1, 4000, 37)
+    assert any(_numba_alignment(n) for n in sizes)  # numba's own arrays do not
+    for n in sizes:
+        w = _cache_aligned_zeros(n)
+        assert w.ctypes.data % CACHE_LINE == 0 and w.shape == (n,) and not w.any()
 
 
 def test_adams_step_at_hand_computed_points():

@@ -18,13 +18,14 @@ of ``n`` ints whose length numba knows at compile time, so that each ``n`` compi
 (and caches) a kernel of its own in which every workspace offset is a constant.
 
 Layout: realizations run in chunks of ``LANES`` side by side, one chunk per ``prange``
-iteration for the whole time loop. A chunk lives in one flat workspace ``W`` in which
-every state, stage, parameter and metric is a row of ``LANES`` values at an offset fixed
-at compile time (``W[row * LANES + lane]``). The innermost loops run over lanes, and
-because every access is to one array at constant distances, LLVM proves them
-independent and vectorises them without run-time alias checks. Every lane sees the
-same floating-point operations whatever its position in the chunk or the thread that
-runs it: results are bit-identical for any thread count or order of realizations.
+iteration for the whole time loop. A chunk lives in one flat workspace ``W``, starting
+on a cache line, in which every state, stage, parameter and metric is a row of ``LANES``
+values at an offset fixed at compile time (``W[row * LANES + lane]``). The innermost
+loops run over lanes, and because every access is to one array at constant distances,
+LLVM proves them independent and vectorises them without run-time alias checks. Every
+lane sees the same floating-point operations whatever its position in the chunk or the
+thread that runs it: results are bit-identical for any thread count or order of
+realizations.
 
 Everything a step runs is inlined into the chunk's time loop (``inline="always"``), the
 right-hand side at its one call site: a numba call that takes the workspace array
@@ -50,6 +51,7 @@ from tolstack.kernel.mesh import (
 )
 
 LANES = 16  # realizations side by side (the row stride of the workspace)
+CACHE_LINE = 64  # bytes, the alignment of the workspace
 OPTIONS = {"error_model": "numpy", "cache": True}
 
 _parameters = njit(inline="always", **OPTIONS)(L.parameters)
@@ -121,6 +123,20 @@ def _at(row, ln):
     return row * LANES + ln
 
 
+@njit(inline="always", **OPTIONS)
+def _cache_aligned_zeros(size):
+    """``np.zeros(size)`` whose first element starts a cache line (``CACHE_LINE``
+    bytes), so that each 8-lane zmm load or store of a workspace row touches one line.
+
+    numba's allocator aligns only to 32 bytes, and which of the two halves of a line an
+    array starts on depended on the allocator's state: started on the wrong half, every
+    row access split across two lines and the same chunk ran 1.4-1.5x slower (README,
+    Performance), from one run to the next."""
+    buffer = np.zeros(size + CACHE_LINE // 8)
+    first = (CACHE_LINE - buffer.ctypes.data % CACHE_LINE) % CACHE_LINE // 8
+    return buffer[first : first + size]
+
+
 @njit(**OPTIONS)
 def _workspace(stages, x0, params, lo, n_harmonics):
     """The workspace of the chunk of realizations from ``lo``: state, parameters,
@@ -130,7 +146,7 @@ def _workspace(stages, x0, params, lo, n_harmonics):
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     n = x0.shape[0]
-    W = np.zeros((X.fourier + 2 * ns * n_harmonics) * LANES)
+    W = _cache_aligned_zeros((X.fourier + 2 * ns * n_harmonics) * LANES)
     for ln in range(LANES):
         r = min(lo + ln, n - 1)
         for s in range(X.state_size):
