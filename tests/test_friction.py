@@ -14,3 +14,4 @@ def test_tanh_to_a_few_ulp_everywhere():
     ulps = np.abs(y - exact) / np.spacing(np.maximum(np.abs(exact), 1e-308))
     assert ulps.max() <= 8
     assert tanh(0.0) == 0.0 and tanh(40.0) == 1.0 and tanh(-40.0) == -1.0
+    assert np.isnan(tanh(np.nan))  # a failed realization's NaN is kept
