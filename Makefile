@@ -34,4 +34,4 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check tolstack tests studies benchmarks
 
 clean:
-	rm -rf $(VENV)
+	rm -rf $(VENV) tolstack/__pycache__

@@ -59,3 +59,23 @@ def test_an_exported_function_wins_over_its_module():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["True", "True"]
+
+
+def test_numba_caches_the_kernel_per_version_of_all_its_sources(tmp_path):
+    """numba stamps a cached function with its own file, and ``ensemble.py`` inlines
+    ``friction.py``'s tanh: a changed tanh had run from the cache unchanged. The cache
+    folder is named by the digest of all the kernel's sources, so a change to any moves
+    it, and numba caches there."""
+    import numba
+
+    kernel = tmp_path / "kernel"
+    kernel.mkdir()
+    for path in KERNEL.glob("*.py"):
+        (kernel / path.name).write_bytes(path.read_bytes())
+    copied = tolstack._kernel_cache_folder(kernel)
+    assert copied.parent == tmp_path / "__pycache__"
+    assert copied.name == tolstack._kernel_cache_folder(KERNEL).name
+    friction = kernel / "friction.py"
+    friction.write_text(friction.read_text() + "\n# a changed helper\n")
+    assert tolstack._kernel_cache_folder(kernel).name != copied.name
+    assert numba.config.CACHE_DIR == str(tolstack._kernel_cache_folder(KERNEL))

@@ -4,10 +4,12 @@ The public names below are loaded on first use, so that importing one part of th
 package (say :mod:`tolstack.results`) does not import the others (numba, SALib).
 """
 
+import hashlib
 import importlib
 import os
 import sys
 import types
+from pathlib import Path
 
 # The kernel's loops over lanes have a trip count fixed at compile time; LLVM unrolls
 # them fully, and only its SLP vectoriser (off in numba by default) then packs the
@@ -27,6 +29,28 @@ if "NUMBA_CPU_NAME" not in os.environ and "NUMBA_CPU_FEATURES" not in os.environ
     if "+avx512f" in _features.split(","):
         os.environ["NUMBA_CPU_NAME"] = _llvm.get_host_cpu_name()
         os.environ["NUMBA_CPU_FEATURES"] = _features + ",-prefer-256-bit"
+
+
+def _kernel_cache_folder(kernel: Path) -> Path:
+    """numba's cache folder for the kernel sources in the folder ``kernel``: beside it,
+    under ``__pycache__``, named by the digest of every ``*.py`` in it.
+
+    numba stamps a cached function with its own file only, so a kernel that inlines a
+    helper of another file (``ensemble.py`` inlines ``friction.py``'s tanh) would load
+    unchanged from the cache after that helper changed; a folder per version of the
+    sources makes any change compile afresh (the folders of earlier versions stay until
+    ``make clean``)."""
+    digest = hashlib.sha256()
+    for path in sorted(kernel.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return kernel.parent / "__pycache__" / f"numba-{digest.hexdigest()[:16]}"
+
+
+# Where NUMBA_CACHE_DIR is not set, and numba is imported after tolstack.
+os.environ.setdefault(
+    "NUMBA_CACHE_DIR", str(_kernel_cache_folder(Path(__file__).with_name("kernel")))
+)
+
 
 _EXPORTS = {
     "Experiment": "tolstack.experiment",
