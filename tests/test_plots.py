@@ -27,6 +27,21 @@ def test_histogram_bins_follow_the_freedman_diaconis_rule():
     assert len(plots.fd_bins(np.full(5, 2.0))) == 2  # one bin where nothing spreads
 
 
+def test_percentiles_are_numpys_linear_percentiles():
+    """The band figure's percentiles from one sort, against ``np.percentile``, for an
+    odd and an even number of realizations, ties included; by hand for three values:
+    the 25th of 1, 2, 4 is at position 0.5 between 1 and 2."""
+    rng = np.random.default_rng(3)
+    for n in (7, 8, 222):
+        x = rng.normal(size=(n, 50))
+        x[:, 0] = 1.0  # a column of ties
+        levels = [0, 5, 25, 50, 75, 95, 100]
+        np.testing.assert_allclose(
+            plots.percentiles(x, levels), np.percentile(x, levels, axis=0), rtol=1e-15, atol=1e-15
+        )
+    assert plots.percentiles(np.array([[4.0], [1.0], [2.0]]), [25])[0, 0] == 1.5
+
+
 def test_every_line_of_the_histogram_has_a_legend_entry():
     chain = ts.reference_chain()
     values = chain.sample(n=256, seed=1)["return_difference_arcmin"]

@@ -231,12 +231,24 @@ def index_bars(table, value: str, conf: str, title: str, path=None, name: str | 
     return _save(fig, path)
 
 
+def percentiles(x, levels) -> np.ndarray:
+    """The percentiles ``levels`` [%] of each column of ``x``, shape (realizations,
+    time) -> (len(levels), time), by numpy's default linear interpolation (to an ulp),
+    from one sort along the realizations: ``np.percentile`` along that axis took
+    three quarters of a start-up's band figure (0.6 of 0.8 s, 222 x 100,001 points)."""
+    s = np.sort(x, axis=0)
+    h = (s.shape[0] - 1) * np.asarray(levels, dtype=float) / 100.0
+    lo = np.floor(h).astype(int)
+    hi = np.minimum(lo + 1, s.shape[0] - 1)
+    return s[lo] + (s[hi] - s[lo]) * (h - lo)[:, None]
+
+
 def percentile_bands(time, traces, label: str, scale: float = 1.0, path=None, left_out: int = 0):
     """5-95 % and 25-75 % bands and the median of an ensemble of traces
     (``traces`` shape (realizations, time)), multiplied by ``scale`` for display;
     ``left_out`` failed realizations are not among them and are counted in the title."""
     x = np.asarray(traces) * scale
-    q = np.percentile(x, [5, 25, 50, 75, 95], axis=0)
+    q = percentiles(x, [5, 25, 50, 75, 95])
     fig, ax = _figure(9, 4)
     ax.fill_between(time, q[0], q[4], color="C0", alpha=0.2, lw=0, label="5-95 %")
     ax.fill_between(time, q[1], q[3], color="C0", alpha=0.4, lw=0, label="25-75 %")
