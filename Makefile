@@ -34,4 +34,5 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check tolstack tests studies benchmarks
 
 clean:
-	rm -rf $(VENV) tolstack/__pycache__
+	rm -rf $(VENV)
+	find tolstack benchmarks -name __pycache__ -prune -exec rm -rf {} +

@@ -3,6 +3,7 @@ the named tuples of its index layout) and itself, and
 the dynamics and the results format load no more of the package than they need."""
 
 import ast
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -66,8 +67,6 @@ def test_numba_caches_the_kernel_per_version_of_all_its_sources(tmp_path):
     ``friction.py``'s tanh: a changed tanh had run from the cache unchanged. The cache
     folder is named by the digest of all the kernel's sources, so a change to any moves
     it, and numba caches there."""
-    import numba
-
     kernel = tmp_path / "kernel"
     kernel.mkdir()
     for path in KERNEL.glob("*.py"):
@@ -78,4 +77,19 @@ def test_numba_caches_the_kernel_per_version_of_all_its_sources(tmp_path):
     friction = kernel / "friction.py"
     friction.write_text(friction.read_text() + "\n# a changed helper\n")
     assert tolstack._kernel_cache_folder(kernel).name != copied.name
-    assert numba.config.CACHE_DIR == str(tolstack._kernel_cache_folder(KERNEL))
+
+
+@pytest.mark.parametrize("first", ["tolstack", "numba"])
+def test_the_kernel_caches_in_the_digest_folder_whichever_is_imported_first(first):
+    """A kernel function takes its cache folder when it is defined; numba imported
+    before tolstack has read its configuration already, and still the kernel's cache
+    is the digest folder (where the user has not set ``NUMBA_CACHE_DIR``)."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    code = (
+        f"import {first}, tolstack; from tolstack.kernel import ensemble; "
+        "print(ensemble.integrate._cache._cache_path)"
+    )
+    path = subprocess.run(
+        [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+    ).stdout.strip()
+    assert Path(path).is_relative_to(tolstack._kernel_cache_folder(KERNEL))

@@ -13,7 +13,7 @@ from scipy import integrate, linalg
 import tolstack as ts
 from tests import reference_model as ref
 from tolstack.kernel import layout as L
-from tolstack.kernel.ensemble import CACHE_LINE, _cache_aligned_zeros
+from tolstack.kernel.ensemble import CACHE_LINE, _cache_aligned_zeros, _workspace
 from tolstack.kernel.ensemble import integrate as kernel_integrate
 from tolstack.kernel.excitation import adams_step
 from tolstack.simulate import kernel_metrics
@@ -256,10 +256,16 @@ def test_every_workspace_starts_on_a_cache_line():
     line splits every 8-lane row access across two lines (the same chunk 1.4-1.5x
     slower). The kernel's workspace starts on a line whatever the allocator does."""
     sizes = range(1, 4000, 37)
-    assert any(_numba_alignment(n) for n in sizes)  # numba's own arrays do not
+    assert any(_numba_alignment(n) for n in sizes)  # numba's own arrays, here, do not
     for n in sizes:
         w = _cache_aligned_zeros(n)
         assert w.ctypes.data % CACHE_LINE == 0 and w.shape == (n,) and not w.any()
+    params = ts.reference_drive().parameters(3)
+    x0 = np.zeros((3, L.state_size(2)))
+    for k in range(8):  # after allocations of every size, as a chunk's would come
+        _numba_alignment(8 * k + 4)
+        w = _workspace((0, 1), x0, params, 0, 4)
+        assert w.ctypes.data % CACHE_LINE == 0 and w.flags.c_contiguous
 
 
 def test_adams_step_at_hand_computed_points():

@@ -32,12 +32,12 @@ def test_percentiles_are_numpys_linear_percentiles():
     odd and an even number of realizations, ties included; by hand for three values:
     the 25th of 1, 2, 4 is at position 0.5 between 1 and 2."""
     rng = np.random.default_rng(3)
-    for n in (7, 8, 222):
+    levels = np.arange(101)
+    for n in (1, 2, 7, 8, 51, 222):
         x = rng.normal(size=(n, 50))
         x[:, 0] = 1.0  # a column of ties
-        levels = [0, 5, 25, 50, 75, 95, 100]
         np.testing.assert_allclose(
-            plots.percentiles(x, levels), np.percentile(x, levels, axis=0), rtol=1e-15, atol=1e-15
+            plots.percentiles(x, levels), np.percentile(x, levels, axis=0), rtol=0, atol=1e-14
         )
     assert plots.percentiles(np.array([[4.0], [1.0], [2.0]]), [25])[0, 0] == 1.5
 

@@ -39,17 +39,24 @@ def _kernel_cache_folder(kernel: Path) -> Path:
     helper of another file (``ensemble.py`` inlines ``friction.py``'s tanh) would load
     unchanged from the cache after that helper changed; a folder per version of the
     sources makes any change compile afresh (the folders of earlier versions stay until
-    ``make clean``)."""
+    ``make clean``). Where ``NUMBA_CACHE_DIR`` is set, that folder is used as it is, with
+    numba's per-file stamps only; the same where this folder cannot be written (numba
+    falls back to its own folders), as in an installed copy, whose sources change only
+    by a reinstall, whose new files numba's stamps see."""
     digest = hashlib.sha256()
     for path in sorted(kernel.glob("*.py")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     return kernel.parent / "__pycache__" / f"numba-{digest.hexdigest()[:16]}"
 
 
-# Where NUMBA_CACHE_DIR is not set, and numba is imported after tolstack.
+# Where NUMBA_CACHE_DIR is not set (the environment's, so that Dask workers and other
+# child processes share it); numba imported before tolstack read its configuration
+# already, and a kernel function takes its cache folder when it is defined.
 os.environ.setdefault(
     "NUMBA_CACHE_DIR", str(_kernel_cache_folder(Path(__file__).with_name("kernel")))
 )
+if "numba" in sys.modules:
+    sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 
 _EXPORTS = {

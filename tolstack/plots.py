@@ -232,10 +232,12 @@ def index_bars(table, value: str, conf: str, title: str, path=None, name: str | 
 
 
 def percentiles(x, levels) -> np.ndarray:
-    """The percentiles ``levels`` [%] of each column of ``x``, shape (realizations,
-    time) -> (len(levels), time), by numpy's default linear interpolation (to an ulp),
-    from one sort along the realizations: ``np.percentile`` along that axis took
-    three quarters of a start-up's band figure (0.6 of 0.8 s, 222 x 100,001 points)."""
+    """The percentiles ``levels`` [%] (a sequence in 0..100) of each column of ``x``,
+    shape (realizations, time) -> (len(levels), time), without NaN (the caller leaves
+    failed realizations out), by numpy's default linear interpolation (to the rounding
+    of the interpolation weight), from one sort along the realizations:
+    ``np.percentile`` along that axis took three quarters of a start-up's band figure
+    (0.6 of 0.8 s, 222 x 100,001 points)."""
     s = np.sort(x, axis=0)
     h = (s.shape[0] - 1) * np.asarray(levels, dtype=float) / 100.0
     lo = np.floor(h).astype(int)

@@ -4,11 +4,10 @@ import math
 
 from numba import njit
 
-_HALVINGS = 6  # tanh(a) is built from expm1(-2a / 2^6) by six doublings
 _SATURATION = 20.0  # tanh(20) is 1 to double precision
 # |w| >= _SURELY ws guarantees that the rounded w / ws is at least _SATURATION
 _SURELY = _SATURATION * (1.0 + 2.0**-50)
-_LINEAR = 2.0**-30  # below it tanh(a) rounds to a; above it z^16 is a normal number
+_LINEAR = 2.0**-27  # below it tanh(a) rounds to a; above it z^16 is a normal number
 # expm1(z) = z sum_k C_k z^k with C_k = 1 / (k + 1)!, k = 0..16: the Taylor series on
 # [-0.625, 0], truncated below 1e-18
 _C = tuple(1.0 / math.factorial(k + 1) for k in range(17))
@@ -24,14 +23,14 @@ def tanh(x):
     cancellation, and ``tanh(a) = -e / (2 + e)``; below ``_LINEAR``, ``tanh(a) = a``.
 
     The series is evaluated by Estrin's scheme (pairs of terms, then pairs of pairs in
-    ``z^2``, ``z^4``, ``z^8``), a chain of 5 multiply-adds where Horner's rule is one
-    of 16, each waiting for the last: the friction's tanh is on the critical path of a
-    step whenever a shaft is near rest (1.13x on the default study's pulse, README,
+    ``z^2``, ``z^4``, ``z^8``): a chain of 5 multiplies-then-adds where Horner's rule
+    is one of 16, each waiting for the last (separate IEEE operations, no FMA): the friction's tanh is on the critical path of a
+    step whenever a shaft is near rest (1.17x on the default study's pulse, README,
     Performance). ``a`` is kept at least ``_LINEAR`` in the series so that ``z^16``
     cannot sink into subnormal numbers, which x86 computes a hundred times slower.
     """
     a = min(abs(x), _SATURATION)
-    z = -2.0 * max(a, _LINEAR) / 2.0**_HALVINGS
+    z = -2.0 * max(a, _LINEAR) / 64.0  # 2^6, undone by the six doublings below
     z2 = z * z
     z4 = z2 * z2
     z8 = z4 * z4
@@ -48,8 +47,8 @@ def tanh(x):
     low = (pairs[0] + pairs[1] * z2) + (pairs[2] + pairs[3] * z2) * z4
     high = (pairs[4] + pairs[5] * z2) + (pairs[6] + pairs[7] * z2) * z4
     e = z * ((low + high * z8) + _C[16] * (z8 * z8))
-    # the _HALVINGS doublings written out: a `range` loop here makes LLVM peel one of
-    # the 16 lanes off the friction's lane loop as scalar code (1.05-1.09x)
+    # the doublings written out: a `range` loop here makes LLVM peel one of the 16
+    # lanes off the friction's lane loop as scalar code (1.05-1.09x)
     e = e * (e + 2.0)
     e = e * (e + 2.0)
     e = e * (e + 2.0)
