@@ -24,10 +24,11 @@ def tanh(x):
 
     The series is evaluated by Estrin's scheme (pairs of terms, then pairs of pairs in
     ``z^2``, ``z^4``, ``z^8``): a chain of 5 multiplies-then-adds where Horner's rule
-    is one of 16, each waiting for the last (separate IEEE operations, no FMA): the friction's tanh is on the critical path of a
-    step whenever a shaft is near rest (1.17x on the default study's pulse, README,
-    Performance). ``a`` is kept at least ``_LINEAR`` in the series so that ``z^16``
-    cannot sink into subnormal numbers, which x86 computes a hundred times slower.
+    is one of 16, each waiting for the last (separate IEEE operations, no FMA). The
+    friction's tanh is on the critical path of a step whenever a shaft is near rest
+    (1.17x on the default study's pulse, README, Performance). ``a`` is kept at least
+    ``_LINEAR`` in the series so that ``z^16`` cannot sink into subnormal numbers, which
+    x86 computes a hundred times slower.
     """
     a = min(abs(x), _SATURATION)
     z = -2.0 * max(a, _LINEAR) / 64.0  # 2^6, undone by the six doublings below
