@@ -37,7 +37,7 @@ from tolstack.study.file.load import load_study
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = ROOT / "tolstack" / "dynamics" / "kernel"
 DT = 5e-4 / 77  # s, the default study's checked step: 77 steps an output interval
-HELPERS = ("excitation", "friction", "mesh")  # the jitted modules ensemble.py imports
+HELPERS = ("workspace", "excitation", "friction", "mesh")  # the jitted modules ensemble.py imports
 
 
 def variant(copies: Path):

@@ -42,7 +42,6 @@ import numpy as np
 from numba import config, cuda, float64, njit
 
 from tolstack.dynamics.kernel import layout as L
-from tolstack.dynamics.kernel.ensemble import _row, _rows
 from tolstack.dynamics.kernel.excitation import step_sum
 from tolstack.dynamics.kernel.friction import coulomb_in_step, saturated, tanh
 from tolstack.dynamics.kernel.mesh import (
@@ -55,6 +54,8 @@ from tolstack.dynamics.kernel.mesh import (
     rectangular_stiffness,
     runout_terms,
 )
+from tolstack.dynamics.kernel.record import row as _row
+from tolstack.dynamics.kernel.workspace import _rows
 
 THREADS = 128  # threads a block
 RK4_C = (0.0, 0.5, 0.5, 1.0)  # the nodes of the classical tableau, as in .ensemble

@@ -118,3 +118,16 @@ def moving_dead_zone_force(delta, ddelta, k, c, gap, dgap):
     back = 1.0 if delta < -gap else 0.0
     elastic = max(delta - gap, 0.0) + min(delta + gap, 0.0)
     return k * elastic + c * (drive * (ddelta - dgap) + back * (ddelta + dgap)), drive - back
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def flank_force(delta, ddelta, k, c, gap, dgap, drive, back):
+    """Mesh force [N] along the line of action and contact of the dead zone held in a
+    mode (docs/model.md §2, "Events"): the drive flank closed where ``drive`` is 1, the
+    back flank where ``back`` is 1 (0: open), each closed flank's overlap ``delta -+
+    gap`` [m] pressed with stiffness ``k`` and damped at its rate ``ddelta -+ dgap``
+    [m/s], for a half-gap ``gap`` that changes at ``dgap`` (runout; 0 without). In the
+    mode that :func:`dead_zone_force` finds at ``delta`` it is that law, and on a
+    step held in one mode a smooth function of the state."""
+    elastic = drive * (delta - gap) + back * (delta + gap)
+    return k * elastic + c * (drive * (ddelta - dgap) + back * (ddelta + dgap)), drive - back

@@ -12,6 +12,7 @@ from tolstack.dynamics.kernel import layout as L
 LANES = 16  # realizations side by side (the row stride of the workspace)
 CACHE_LINE = 64  # bytes, the alignment of the workspace
 OPTIONS = {"error_model": "numpy", "cache": True}
+EDGES = 6  # edge rows a stage: each flank's overlap and its rate, the mesh phase and its rate
 
 _parameters = njit(inline="always", **OPTIONS)(L.parameters)
 _metrics = njit(inline="always", **OPTIONS)(L.metrics)
@@ -22,24 +23,38 @@ _state_size = njit(inline="always", **OPTIONS)(L.state_size)
 
 Rows = namedtuple(
     "Rows",
-    "state stage_input slope slope_sum aux p r metric prev stiff torque friction runout "
-    "fourier state_size",
+    "state stage_input slope slope_sum aux p r metric stiff torque friction runout excite "
+    "step clock start mode edge edge_start event fourier state_size",
 )
 
 
 @njit(inline="always", **OPTIONS)
 def _rows(n):
-    """Workspace rows (each ``LANES`` wide) of an ``n``-stage chunk: the state; the
-    state at which the current RK4 stage is evaluated; its slope dX/dt (the stage's
-    k); the weighted sum of the stages' slopes so far; per stage the mesh deflection,
-    force and contact of the stage (``aux``, 3n rows); the parameters; the reciprocal
-    inertias and masses; the running metrics; per stage the contact at the previous
-    step and the mesh stiffness (of the constant and Fourier models); per shaft its
-    torque; per rotation the smoothed sign ``tanh(w / w_s)`` of its speed (the smoothed
-    law only); per stage its
-    runout terms ``w, dw, v, dv`` (:func:`_runout`); the Fourier
-    coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows from
-    ``fourier``); ``state_size`` is the state's length, ``8n + 4``."""
+    """Workspace rows (each ``LANES`` wide) of an ``n``-stage chunk:
+
+    - ``state``; ``stage_input``, the state at which the current RK4 stage is evaluated;
+      ``slope``, its dX/dt (the stage's k); ``slope_sum``, the weighted sum of the
+      stages' slopes so far;
+    - ``aux``, per stage the mesh deflection, force and contact of the stage (3n rows);
+    - ``p``, the parameters; ``r``, the reciprocal inertias and masses; ``metric``, the
+      running metrics;
+    - per stage its mesh stiffness (``stiff``, the constant and Fourier models); per
+      shaft its torque; per rotation the smoothed sign ``tanh(w / w_s)`` of its speed
+      (``friction``, the smoothed law only); per stage its runout terms ``w, dw, v, dv``
+      (``runout``);
+    - the load and motor torques of the stage (``excite``); each lane's step or piece of
+      a step ``h`` [s] (``step``) and the time it starts at (``clock``) [s];
+    - the events (:mod:`.events`): the state at the start of the step or piece
+      (``start``, ``8n + 4`` rows); per stage its mode, the drive flank's and the back
+      flank's contact flags, the double-contact flag and its mesh period's index
+      (``mode``, 4n rows); per stage its edge functions and their rates at the end of
+      the step and at its start (``edge``, ``edge_start``, 6n rows each); per lane the
+      fraction of its step or piece at which it leaves its mode, which edge it crosses
+      and the length of the step left after it [s] (``event``, 3 rows);
+    - the Fourier coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows
+      from ``fourier``).
+
+    ``state_size`` is the state's length, ``8n + 4``."""
     x = _state_size(n)
     state = 0
     stage_input = state + x
@@ -49,12 +64,19 @@ def _rows(n):
     p = aux + 3 * n
     r = p + _parameters(n).size
     metric = r + _dof(n)  # reciprocals: 2n + 2 inertias, 2n masses
-    prev = metric + _metrics(n).size
-    stiff = prev + n
+    stiff = metric + _metrics(n).size
     torque = stiff + n
     friction = torque + n + 1
     runout = friction + _rotations(n)
-    fourier = runout + 4 * n
+    excite = runout + 4 * n
+    step = excite + 2
+    clock = step + 1
+    start = clock + 1
+    mode = start + x
+    edge = mode + 4 * n
+    edge_start = edge + EDGES * n
+    event = edge_start + EDGES * n
+    fourier = event + 3
     return Rows(
         state,
         stage_input,
@@ -64,11 +86,18 @@ def _rows(n):
         p,
         r,
         metric,
-        prev,
         stiff,
         torque,
         friction,
         runout,
+        excite,
+        step,
+        clock,
+        start,
+        mode,
+        edge,
+        edge_start,
+        event,
         fourier,
         x,
     )

@@ -1,0 +1,93 @@
+"""The workspace of a chunk of realizations: its lanes, its rows and their offsets, all
+constants for a stage count fixed at compile time (the layout of
+:mod:`tolstack.dynamics.kernel.ensemble`'s module docstring)."""
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from tolstack.dynamics.kernel import layout as L
+
+LANES = 16  # realizations side by side (the row stride of the workspace)
+CACHE_LINE = 64  # bytes, the alignment of the workspace
+OPTIONS = {"error_model": "numpy", "cache": True}
+
+_parameters = njit(inline="always", **OPTIONS)(L.parameters)
+_metrics = njit(inline="always", **OPTIONS)(L.metrics)
+_channels = njit(inline="always", **OPTIONS)(L.channels)
+_rotations = njit(inline="always", **OPTIONS)(L.rotations)
+_dof = njit(inline="always", **OPTIONS)(L.degrees_of_freedom)
+_state_size = njit(inline="always", **OPTIONS)(L.state_size)
+
+Rows = namedtuple(
+    "Rows",
+    "state stage_input slope slope_sum aux p r metric prev stiff torque friction runout "
+    "fourier state_size",
+)
+
+
+@njit(inline="always", **OPTIONS)
+def _rows(n):
+    """Workspace rows (each ``LANES`` wide) of an ``n``-stage chunk: the state; the
+    state at which the current RK4 stage is evaluated; its slope dX/dt (the stage's
+    k); the weighted sum of the stages' slopes so far; per stage the mesh deflection,
+    force and contact of the stage (``aux``, 3n rows); the parameters; the reciprocal
+    inertias and masses; the running metrics; per stage the contact at the previous
+    step and the mesh stiffness (of the constant and Fourier models); per shaft its
+    torque; per rotation the smoothed sign ``tanh(w / w_s)`` of its speed (the smoothed
+    law only); per stage its
+    runout terms ``w, dw, v, dv`` (:func:`_runout`); the Fourier
+    coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows from
+    ``fourier``); ``state_size`` is the state's length, ``8n + 4``."""
+    x = _state_size(n)
+    state = 0
+    stage_input = state + x
+    slope = stage_input + x
+    slope_sum = slope + x
+    aux = slope_sum + x
+    p = aux + 3 * n
+    r = p + _parameters(n).size
+    metric = r + _dof(n)  # reciprocals: 2n + 2 inertias, 2n masses
+    prev = metric + _metrics(n).size
+    stiff = prev + n
+    torque = stiff + n
+    friction = torque + n + 1
+    runout = friction + _rotations(n)
+    fourier = runout + 4 * n
+    return Rows(
+        state,
+        stage_input,
+        slope,
+        slope_sum,
+        aux,
+        p,
+        r,
+        metric,
+        prev,
+        stiff,
+        torque,
+        friction,
+        runout,
+        fourier,
+        x,
+    )
+
+
+@njit(inline="always", **OPTIONS)
+def _at(row, ln):
+    return row * LANES + ln
+
+
+@njit(inline="always", **OPTIONS)
+def _cache_aligned_zeros(size):
+    """``np.zeros(size)`` whose first element starts a cache line (``CACHE_LINE``
+    bytes), so that each 8-lane zmm load or store of a workspace row touches one line.
+
+    numba's allocator aligns only to 32 bytes, and which of the two halves of a line an
+    array starts on depended on the allocator's state: started on the wrong half, every
+    row access split across two lines and the same chunk ran 1.4-1.5x slower
+    (docs/performance.md), from one run to the next."""
+    buffer = np.zeros(size + CACHE_LINE // 8)
+    first = (CACHE_LINE - buffer.ctypes.data % CACHE_LINE) % CACHE_LINE // 8
+    return buffer[first : first + size]

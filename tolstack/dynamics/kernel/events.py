@@ -1,0 +1,285 @@
+"""Events of the mesh force law, located inside the RK4 step (docs/model.md §2, "Events").
+
+A mesh's force law switches where a flank's overlap crosses zero (the dead zone's
+edges, where the damping's force ``c ddelta`` starts or stops at once) and, with the
+rectangular stiffness, where the mesh phase ``z_p theta_p`` crosses a boundary of the
+double-contact share of its mesh period (the stiffness jumps by ``k_d - k_s``). RK4
+across such a switch loses its order. So each stage's law is held in a *mode* for a whole
+step (rows ``mode``: the drive and back flanks' contact flags, the double-contact flag
+and the index of the mesh period), every RK4 stage of the step evaluates that mode's
+smooth law, and the mode changes only at a located event:
+
+- each stage's *edge functions* (rows ``edge``): the drive flank's overlap
+  ``g_d = delta_e - b_e``, the back flank's ``g_b = -(delta_e + b_e)`` with their
+  rates, and the mesh phase with its rate; ``delta_e``, ``b_e`` are the deflection and
+  half-gap with the runout's terms (``delta + v``, ``b + w``), else ``delta``, ``b``;
+- after a step each edge is written as the value ``q`` that is positive inside the
+  mode (a flank's overlap, its negative where the flank is open; the phase's distance
+  to either boundary of its region), and its cubic Hermite interpolant over the step,
+  from ``q`` and ``h dq/dt`` at both ends, is searched for the first ``theta`` in
+  (0, 1] at which it leaves (:func:`first_exit`);
+- where a lane leaves, the step is done again in pieces: to the event in the old mode,
+  the mode switched (an impact where a flank closes from the gap, a contact loss where
+  the last one opens), then on to the end of the step, searched again
+  (``ensemble._pieces``).
+
+Each piece integrates a smooth field, and the event time is located to the
+interpolant's ``O(h^4)``, so that RK4 keeps its order across contacts.
+"""
+
+import math
+
+from numba import njit
+
+from tolstack.dynamics.kernel.workspace import (
+    EDGES,
+    LANES,
+    OPTIONS,
+    _at,
+    _dof,
+    _metrics,
+    _parameters,
+    _rotations,
+    _rows,
+)
+
+TURN = 2.0 * math.pi
+NONE = 2.0  # the event fraction of a lane that keeps its mode over the step
+BOUND = 4.0 / 27.0  # max of |h10|, |h11| (the Hermite basis of the slopes) on [0, 1]
+BISECTIONS = 60  # halvings of a bracket of at most [0, 1]: below the doubles' spacing
+
+
+@njit(inline="always", **OPTIONS)
+def deflection(stages, W, row, s, ln):
+    """Stage ``s``'s mesh deflection ``rb_p theta_p - rb_w theta_w - y_p + y_w`` [m] of
+    the block of rows from ``row`` (a state's positions; its speeds give its rate)."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    tp, yp = row + 2 * s + 1, row + _rotations(ns) + 2 * s
+    return (
+        W[_at(X.p + P.rb + 2 * s, ln)] * W[_at(tp, ln)]
+        - W[_at(X.p + P.rb + 2 * s + 1, ln)] * W[_at(tp + 1, ln)]
+        - W[_at(yp, ln)]
+        + W[_at(yp + 1, ln)]
+    )
+
+
+@njit(inline="always", **OPTIONS)
+def edges(stages, W, eccentric):
+    """Every stage's edge functions at the state (rows ``state``; the runout rows of
+    its right-hand side's evaluation where ``eccentric``) into rows ``edge``."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    dof = _dof(ns)
+    for s in range(ns):
+        e, r = X.edge + EDGES * s, X.runout + 4 * s
+        for ln in range(LANES):
+            d = deflection(stages, W, X.state, s, ln)
+            rate = deflection(stages, W, X.state + dof, s, ln)
+            gap, dgap = W[_at(X.p + P.b + s, ln)], 0.0
+            if len(eccentric):
+                gap += W[_at(r, ln)]
+                dgap = W[_at(r + 1, ln)]
+                d += W[_at(r + 2, ln)]
+                rate += W[_at(r + 3, ln)]
+            zp = W[_at(X.p + P.zp + s, ln)]
+            W[_at(e, ln)], W[_at(e + 1, ln)] = d - gap, rate - dgap
+            W[_at(e + 2, ln)], W[_at(e + 3, ln)] = -(d + gap), -(rate + dgap)
+            W[_at(e + 4, ln)] = zp * W[_at(X.state + 2 * s + 1, ln)]
+            W[_at(e + 5, ln)] = zp * W[_at(X.state + dof + 2 * s + 1, ln)]
+
+
+@njit(inline="always", **OPTIONS)
+def initial_modes(stages, W):
+    """Each stage's mode from its edges at the start: a flank in contact where its
+    overlap is positive, double contact on the first ``share`` of the mesh period."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    for s in range(ns):
+        e = X.edge + EDGES * s
+        for ln in range(LANES):
+            W[_at(X.mode + s, ln)] = 1.0 if W[_at(e, ln)] > 0.0 else 0.0
+            W[_at(X.mode + ns + s, ln)] = 1.0 if W[_at(e + 2, ln)] > 0.0 else 0.0
+            u = W[_at(e + 4, ln)] / TURN
+            cell = math.floor(u)
+            double = u - cell < W[_at(X.p + P.share + s, ln)]
+            W[_at(X.mode + 2 * ns + s, ln)] = 1.0 if double else 0.0
+            W[_at(X.mode + 3 * ns + s, ln)] = cell
+
+
+@njit(inline="always", **OPTIONS)
+def _region(cell, double, share):
+    """The mesh phase's region [rad] of the mode: ``[2 pi n, 2 pi (n + share))`` in
+    double contact, ``[2 pi (n + share), 2 pi (n + 1))`` in single contact."""
+    if double:
+        return TURN * cell, TURN * (cell + share)
+    return TURN * (cell + share), TURN * (cell + 1.0)
+
+
+@njit(inline="always", **OPTIONS)
+def _exit(stages, W, s, ln, e):
+    """Edge ``e`` of stage ``s`` in lane ``ln`` as ``(q0, q1, m0, m1)``: positive inside
+    the mode, at the start and end of the step, and its rate times the step ``h``.
+    ``e`` 0 and 1: the drive and back flanks; 2 and 3: the phase region's lower and
+    upper bounds."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    h = W[_at(X.step, ln)]
+    start, end = X.edge_start + EDGES * s, X.edge + EDGES * s
+    if e < 2:
+        sign = 1.0 if W[_at(X.mode + e * ns + s, ln)] != 0.0 else -1.0
+        a, b = start + 2 * e, end + 2 * e
+        return (
+            sign * W[_at(a, ln)],
+            sign * W[_at(b, ln)],
+            sign * h * W[_at(a + 1, ln)],
+            sign * h * W[_at(b + 1, ln)],
+        )
+    lo, hi = _region(
+        W[_at(X.mode + 3 * ns + s, ln)],
+        W[_at(X.mode + 2 * ns + s, ln)] != 0.0,
+        W[_at(X.p + P.share + s, ln)],
+    )
+    sign = 1.0 if e == 2 else -1.0
+    bound = lo if e == 2 else hi
+    return (
+        sign * (W[_at(start + 4, ln)] - bound),
+        sign * (W[_at(end + 4, ln)] - bound),
+        sign * h * W[_at(start + 5, ln)],
+        sign * h * W[_at(end + 5, ln)],
+    )
+
+
+@njit(inline="always", **OPTIONS)
+def _switching_stiffness(stages, W, s, ln):
+    """Whether stage ``s``'s rectangular stiffness switches at all in lane ``ln``: a
+    share strictly inside (0, 1) and ``k_d != k_s``."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    share = W[_at(X.p + P.share + s, ln)]
+    return 0.0 < share < 1.0 and W[_at(X.p + P.ks + s, ln)] != W[_at(X.p + P.kd + s, ln)]
+
+
+@njit(inline="always", **OPTIONS)
+def _near(q0, q1, m0, m1):
+    """Whether the Hermite interpolant can leave: ``p(theta) >= min(q0, q1) -
+    4/27 (|m0| + |m1|)`` on [0, 1], since the value basis is a convex pair there."""
+    return min(q0, q1) <= BOUND * (abs(m0) + abs(m1))
+
+
+@njit(**OPTIONS)
+def detect(stages, W, dead_zone, rectangular):
+    """Each lane's first event in its step or piece (lanes with ``h > 0``): its
+    fraction ``theta`` of the step and the edge ``4 s + e`` it crosses, into rows
+    ``event`` (``NONE`` where it keeps its mode); the number of lanes with one.
+
+    A cheap bound (:func:`_near`) over every lane first; only lanes near an edge are
+    searched (:func:`first_exit`)."""
+    ns = len(stages)
+    X = _rows(ns)
+    near = 0
+    for s in range(ns):
+        for e in range(4):
+            if (e < 2 and dead_zone) or (e >= 2 and rectangular):
+                for ln in range(LANES):
+                    q0, q1, m0, m1 = _exit(stages, W, s, ln, e)
+                    near += 1 if _near(q0, q1, m0, m1) else 0
+    if near == 0:
+        return 0
+    found = 0
+    for ln in range(LANES):
+        first, which = NONE, -1.0
+        if W[_at(X.step, ln)] > 0.0:
+            for s in range(ns):
+                for e in range(4):
+                    if e < 2 and not dead_zone:
+                        continue
+                    if e >= 2 and not (rectangular and _switching_stiffness(stages, W, s, ln)):
+                        continue
+                    q0, q1, m0, m1 = _exit(stages, W, s, ln, e)
+                    if _near(q0, q1, m0, m1):
+                        theta = first_exit(q0, q1, m0, m1)
+                        if theta < first:
+                            first, which = theta, float(4 * s + e)
+        W[_at(X.event, ln)], W[_at(X.event + 1, ln)] = first, which
+        found += 1 if first < NONE else 0
+    return found
+
+
+@njit(inline="always", **OPTIONS)
+def _hermite(q0, q1, m0, m1, t):
+    """The cubic Hermite interpolant of values ``q0, q1`` and slopes ``m0, m1`` (per
+    unit ``t``) at ``t`` in [0, 1]."""
+    a = 2.0 * (q0 - q1) + m0 + m1
+    b = 3.0 * (q1 - q0) - 2.0 * m0 - m1
+    return ((a * t + b) * t + m0) * t + q0
+
+
+@njit(**OPTIONS)
+def first_exit(q0, q1, m0, m1):
+    """The first ``theta`` in [0, 1] past which the cubic Hermite interpolant of an edge
+    (values ``q0``, ``q1`` and slopes ``m0``, ``m1`` per step) is negative, just past
+    the crossing (the piece to it ends on the new side); ``NONE`` if it stays
+    non-negative. Outside at both ends (a mode that no longer holds): 0, switch at once;
+    outside at the start only (a mode just switched, round-off): taken as on the edge.
+
+    The interval is split at the interpolant's turning points, so that it is monotone
+    on each part; the first part that ends negative holds the crossing, bisected."""
+    if q0 < 0.0 and q1 < 0.0:
+        return 0.0
+    q0 = max(q0, 0.0)
+    a = 2.0 * (q0 - q1) + m0 + m1
+    b = 3.0 * (q1 - q0) - 2.0 * m0 - m1
+    # the turning points: 3 a t^2 + 2 b t + m0 = 0 within (0, 1), in order
+    t1, t2 = NONE, NONE
+    if a != 0.0:
+        disc = b * b - 3.0 * a * m0
+        if disc > 0.0:
+            root = math.sqrt(disc)
+            r1, r2 = (-b - root) / (3.0 * a), (-b + root) / (3.0 * a)
+            t1, t2 = min(r1, r2), max(r1, r2)
+    elif b != 0.0:
+        t1 = -m0 / (2.0 * b)
+    lo = 0.0
+    for hi in (t1, t2, 1.0):
+        if not lo < hi <= 1.0:
+            continue
+        if _hermite(q0, q1, m0, m1, hi) < 0.0:
+            for _ in range(BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                if _hermite(q0, q1, m0, m1, mid) < 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+            return hi
+        lo = hi
+    return NONE
+
+
+@njit(**OPTIONS)
+def switch(stages, W, ln):
+    """Lane ``ln``'s mode across its event (rows ``event``): a flank's contact flag
+    flipped, counted as an impact where the mesh closes from the gap and a contact loss
+    where it opens into it; or the phase into the neighbouring region."""
+    ns = len(stages)
+    X, M = _rows(ns), _metrics(ns)
+    which = int(W[_at(X.event + 1, ln)])
+    s, e = which // 4, which % 4
+    drive, back = X.mode + s, X.mode + ns + s
+    if e < 2:
+        before = W[_at(drive, ln)] + W[_at(back, ln)]
+        flag = drive if e == 0 else back
+        W[_at(flag, ln)] = 1.0 - W[_at(flag, ln)]
+        after = W[_at(drive, ln)] + W[_at(back, ln)]
+        if before == 0.0 and after != 0.0:
+            W[_at(X.metric + M.impacts + s, ln)] += 1.0
+        if before != 0.0 and after == 0.0:
+            W[_at(X.metric + M.losses + s, ln)] += 1.0
+        return
+    double, cell = X.mode + 2 * ns + s, X.mode + 3 * ns + s
+    was_double = W[_at(double, ln)] != 0.0
+    if e == 2 and was_double:
+        W[_at(cell, ln)] -= 1.0
+    if e == 3 and not was_double:
+        W[_at(cell, ln)] += 1.0
+    W[_at(double, ln)] = 0.0 if was_double else 1.0

@@ -1,0 +1,90 @@
+"""What a chunk keeps of its run: the running metrics at every step and at every event,
+and the channels at output steps, with each lane's check (the layouts of
+:mod:`.layout`; impacts and contact losses are counted where they happen, at the
+located events of :func:`.events.switch`)."""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from tolstack.dynamics.kernel import layout as L
+from tolstack.dynamics.kernel.workspace import (
+    LANES,
+    OPTIONS,
+    _at,
+    _channels,
+    _dof,
+    _metrics,
+    _rotations,
+    _rows,
+)
+
+
+@njit(inline="always", **OPTIONS)
+def _peak(stages, W, s, ln):
+    """Stage ``s``'s peak |mesh deflection| and |mesh force| in lane ``ln`` with the
+    mesh state of the right-hand side's last evaluation (rows ``aux``)."""
+    ns = len(stages)
+    X, M = _rows(ns), _metrics(ns)
+    peak, force = X.metric + M.dte_peak + s, X.metric + M.force_peak + s
+    W[_at(peak, ln)] = max(W[_at(peak, ln)], abs(W[_at(X.aux + s, ln)]))
+    W[_at(force, ln)] = max(W[_at(force, ln)], abs(W[_at(X.aux + ns + s, ln)]))
+
+
+@njit(inline="always", **OPTIONS)
+def peaks(stages, W, ln):
+    """:func:`_peak` of every stage in lane ``ln`` (at an event)."""
+    for s in range(len(stages)):
+        _peak(stages, W, s, ln)
+
+
+@njit(inline="always", **OPTIONS)
+def accumulate(stages, W):
+    """The running metrics with the mesh state of a step's start (rows ``aux``): the
+    peaks and the sum of squared deflections."""
+    ns = len(stages)
+    X, M = _rows(ns), _metrics(ns)
+    for s in range(ns):
+        for ln in range(LANES):
+            _peak(stages, W, s, ln)
+            d = W[_at(X.aux + s, ln)]
+            W[_at(X.metric + M.dte_rms + s, ln)] += d * d
+
+
+@njit(**OPTIONS)
+def output(stages, W, failed, channels, out, lo, width, k):
+    """At an output step: check each lane and write its channels (NaN once failed)."""
+    ns = len(stages)
+    X = _rows(ns)
+    for ln in range(width):
+        if failed[ln] == L.OK:
+            total = 0.0
+            for s in range(X.state_size):
+                total += W[_at(X.state + s, ln)]
+            if not math.isfinite(total):
+                failed[ln] = L.NON_FINITE
+            else:
+                for s in range(ns):
+                    if abs(W[_at(X.aux + s, ln)]) > L.DIVERGED_DEFLECTION:
+                        failed[ln] = L.DIVERGED
+        for j in range(channels.shape[0]):
+            out[lo + ln, j, k] = np.nan if failed[ln] else W[_at(row(stages, channels[j]), ln)]
+
+
+@njit(**OPTIONS)
+def row(stages, c):
+    """Workspace row of output channel ``c`` at an output step (state rows ``state``,
+    mesh rows ``aux``)."""
+    ns = len(stages)
+    X, C = _rows(ns), _channels(ns)
+    rot, dof = _rotations(ns), _dof(ns)
+    if c < C.speed:
+        return X.state + c
+    if c < C.y:
+        return X.state + dof + c - C.speed
+    if c < C.ydot:
+        return X.state + rot + c - C.y
+    if c < C.delta:
+        return X.state + dof + rot + c - C.ydot
+    return X.aux + c - C.delta
