@@ -48,7 +48,9 @@ from tolstack.dynamics.kernel.workspace import (
     _rows,
 )
 
-MAX_PIECES = 8  # events a lane's step is split at, at most (docs/model.md §2, "Events")
+MAX_PIECES = 16  # rounds of pieces a step is split into, at most (docs/model.md §2, "Events")
+SUBSTEPS = 4  # pieces a step at least, in an impact's wake (WAKE in .events)
+TO_EVENT, TRY, IDLE = 0.0, 1.0, 2.0  # what a lane's piece of a round is
 
 # The classical RK4 tableau as data: the nodes c_1..c_4; its only non-zero a_ij are
 # a_21, a_32, a_43, equal to c_2..c_4, so that stage s + 1 is evaluated at
@@ -226,62 +228,100 @@ def _pieces(
     motor_const,
     motor_steps,
 ):
-    """The step from ``t - dt`` to ``t`` again for each lane that left its mode in it
-    (rows ``event``, :func:`.events.detect`), in pieces: back to the start of its step
-    or piece, to the event in the old mode, the mode switched (:func:`.events.switch`),
-    on to the end, searched again; at most ``MAX_PIECES`` events. The other lanes
-    stand still (a step of 0). Ends with every lane at ``t`` and the right-hand side
-    evaluated there, in the modes that hold."""
+    """The step from ``t - dt`` to ``t`` again, in pieces, for each lane that left its
+    mode in it (rows ``event``, :func:`.events.detect`) or is in an impact's wake.
+
+    Each round runs one :func:`_piece` of every lane at once (a lane with nothing to do
+    stands still, a step of 0): a lane with an event goes back to the start of its
+    step or piece and on to the event in the old mode, and the mode is switched
+    (:func:`.events.switch`); a lane with time left tries a piece to the end, at most
+    ``dt / SUBSTEPS`` in an impact's wake, which stands where no event is found in it.
+    In the last of ``MAX_PIECES`` rounds every lane goes to the end as it is. Ends with
+    every lane at ``t`` and the right-hand side evaluated there, in the modes that
+    hold."""
     ns = len(stages)
     X = _rows(ns)
+    theta, which, rest, wake, kind = X.event, X.event + 1, X.event + 2, X.event + 3, X.event + 4
     for ln in range(LANES):
         W[_at(X.clock, ln)] = t - dt
-    for _ in range(MAX_PIECES):
+        W[_at(rest, ln)] = dt
+        if W[_at(wake, ln)] > 0.0 and W[_at(theta, ln)] == NONE:
+            W[_at(theta, ln)], W[_at(which, ln)] = 1.0 / SUBSTEPS, -1.0  # a stop, no switch
+    for round in range(MAX_PIECES):
+        last = round == MAX_PIECES - 1
+        busy = 0
         for ln in range(LANES):
-            theta, length = W[_at(X.event, ln)], W[_at(X.step, ln)]
-            if theta < NONE:
+            left = W[_at(rest, ln)]
+            if W[_at(theta, ln)] < NONE and not last:
                 for i in range(X.state_size):
                     W[_at(X.state + i, ln)] = W[_at(X.start + i, ln)]
                     W[_at(X.stage_input + i, ln)] = W[_at(X.start + i, ln)]
-                W[_at(X.step, ln)] = theta * length
-                W[_at(X.event + 2, ln)] = length - theta * length
-            else:  # its step or piece stands
-                W[_at(X.clock, ln)] += length
-                W[_at(X.step, ln)] = 0.0
-        for stage in range(2):  # to the event, then on from it
-            _piece(
-                stages,
-                W,
-                mesh_model,
-                n_harmonics,
-                backlash_model,
-                motor_mode,
-                eccentric,
-                coulomb,
-                smoothed,
-                1.0 / dt,
-                load_const,
-                load_steps,
-                motor_const,
-                motor_steps,
-            )
-            if stage == 0:
-                for ln in range(LANES):
-                    if W[_at(X.event, ln)] < NONE:
-                        switch(stages, W, ln)
-                        W[_at(X.clock, ln)] += W[_at(X.step, ln)]
-                        W[_at(X.step, ln)] = W[_at(X.event + 2, ln)]
-                        _save_start(stages, W, ln)
-        if (
+                W[_at(X.step, ln)] = W[_at(theta, ln)] * W[_at(X.step, ln)]
+                W[_at(kind, ln)], busy = TO_EVENT, busy + 1
+            elif left > 0.0:
+                _save_start(stages, W, ln)
+                longest = dt / SUBSTEPS if W[_at(wake, ln)] > 0.0 and not last else left
+                W[_at(X.step, ln)] = min(left, longest)
+                W[_at(kind, ln)], busy = TRY, busy + 1
+            else:
+                W[_at(X.step, ln)], W[_at(kind, ln)] = 0.0, IDLE
+        if busy == 0:
+            break
+        _piece(
+            stages,
+            W,
+            mesh_model,
+            n_harmonics,
+            backlash_model,
+            motor_mode,
+            eccentric,
+            coulomb,
+            smoothed,
+            1.0 / dt,
+            load_const,
+            load_steps,
+            motor_const,
+            motor_steps,
+        )
+        for ln in range(LANES):
+            if W[_at(kind, ln)] == TO_EVENT:
+                if W[_at(which, ln)] >= 0.0:
+                    switch(stages, W, ln)
+                _stand(stages, W, ln, dt)
+                W[_at(X.step, ln)] = 0.0  # not searched: its next piece starts here
+        if not last:
             detect(
                 stages, W, backlash_model == L.BACKLASH_DEAD_ZONE, mesh_model == L.MESH_RECTANGULAR
             )
-            == 0
-        ):
-            break
+        for ln in range(LANES):
+            if W[_at(kind, ln)] == TRY and (last or W[_at(theta, ln)] == NONE):
+                _stand(stages, W, ln, dt)
     for ln in range(LANES):
         W[_at(X.clock, ln)] = t
         W[_at(X.step, ln)] = dt
+        W[_at(theta, ln)] = NONE
+        W[_at(wake, ln)] = max(W[_at(wake, ln)] - 1.0, 0.0)
+
+
+@njit(inline="always", **OPTIONS)
+def _in_wake(stages, W):
+    """The number of lanes in an impact's wake (row ``event + 3``)."""
+    X = _rows(len(stages))
+    count = 0
+    for ln in range(LANES):
+        count += 1 if W[_at(X.event + 3, ln)] > 0.0 else 0
+    return count
+
+
+@njit(inline="always", **OPTIONS)
+def _stand(stages, W, ln, dt):
+    """Lane ``ln``'s piece stands: its clock on by the piece, the time left less it
+    (none once within ``1e-9`` of the step ``dt``: round-off)."""
+    X = _rows(len(stages))
+    h = W[_at(X.step, ln)]
+    W[_at(X.clock, ln)] += h
+    left = W[_at(X.event + 2, ln)] - h
+    W[_at(X.event + 2, ln)] = left if left > 1e-9 * dt else 0.0
 
 
 @njit(**OPTIONS)
@@ -359,7 +399,8 @@ def _chunk(
             if s == 0:
                 if dead_zone or rectangular:
                     edges(stages, W, eccentric)
-                    if i > 0 and detect(stages, W, dead_zone, rectangular) > 0:
+                    found = detect(stages, W, dead_zone, rectangular) if i > 0 else 0
+                    if found + _in_wake(stages, W) > 0:
                         _pieces(
                             stages,
                             W,

@@ -47,6 +47,7 @@ TURN = 2.0 * math.pi
 NONE = 2.0  # the event fraction of a lane that keeps its mode over the step
 BOUND = 4.0 / 27.0  # max of |h10|, |h11| (the Hermite basis of the slopes) on [0, 1]
 BISECTIONS = 60  # halvings of a bracket of at most [0, 1]: below the doubles' spacing
+WAKE = 2.0  # steps in pieces after a flank's event: the rest of its step and the next
 
 
 @njit(inline="always", **OPTIONS)
@@ -92,13 +93,18 @@ def edges(stages, W, eccentric):
 @njit(inline="always", **OPTIONS)
 def initial_modes(stages, W):
     """Each stage's mode from its edges at the start: a flank in contact where its
-    overlap is positive, double contact on the first ``share`` of the mesh period."""
+    overlap is positive (the drive flank where the half-gap is 0: the linear law,
+    whose flanks no event switches), double contact on the first ``share`` of the mesh
+    period."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     for s in range(ns):
         e = X.edge + EDGES * s
         for ln in range(LANES):
-            W[_at(X.mode + s, ln)] = 1.0 if W[_at(e, ln)] > 0.0 else 0.0
+            # without a gap both flanks' laws are the linear one: the drive flank's,
+            # held (no events)
+            closed = W[_at(X.p + P.b + s, ln)] == 0.0
+            W[_at(X.mode + s, ln)] = 1.0 if W[_at(e, ln)] > 0.0 or closed else 0.0
             W[_at(X.mode + ns + s, ln)] = 1.0 if W[_at(e + 2, ln)] > 0.0 else 0.0
             u = W[_at(e + 4, ln)] / TURN
             cell = math.floor(u)
@@ -161,6 +167,45 @@ def _switching_stiffness(stages, W, s, ln):
 
 
 @njit(inline="always", **OPTIONS)
+def _any_near(stages, W, dead_zone, rectangular):
+    """Whether any lane is :func:`_near` any edge of its mode, in arithmetic that a loop
+    over lanes vectorises (a flank's sign is irrelevant to the bound; the phase region's
+    bounds of :func:`_region` as ``2 pi (n + (1 - d) share)`` and ``2 pi (n + share +
+    (1 - d) (1 - share))`` for the double-contact flag ``d``)."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    near = 0.0
+    for s in range(ns):
+        start, end = X.edge_start + EDGES * s, X.edge + EDGES * s
+        for ln in range(LANES):
+            h = BOUND * W[_at(X.step, ln)]
+            if dead_zone:
+                gapped = 1.0 if W[_at(X.p + P.b + s, ln)] != 0.0 else 0.0
+                near += gapped * _flank_near(W, start, end, X.mode + s, h, ln)
+                near += gapped * _flank_near(W, start + 2, end + 2, X.mode + ns + s, h, ln)
+            if rectangular:
+                single = 1.0 - W[_at(X.mode + 2 * ns + s, ln)]
+                cell, share = W[_at(X.mode + 3 * ns + s, ln)], W[_at(X.p + P.share + s, ln)]
+                lo = TURN * (cell + single * share)
+                hi = TURN * (cell + share + single * (1.0 - share))
+                a, b = W[_at(start + 4, ln)], W[_at(end + 4, ln)]
+                slack = h * (abs(W[_at(start + 5, ln)]) + abs(W[_at(end + 5, ln)]))
+                near += 1.0 if min(a - lo, b - lo) <= slack else 0.0
+                near += 1.0 if min(hi - a, hi - b) <= slack else 0.0
+    return near > 0.0
+
+
+@njit(inline="always", **OPTIONS)
+def _flank_near(W, start, end, flag, h, ln):
+    """1 where a flank's overlap (rows ``start``, ``end``, its rate the next) may cross
+    zero in the step, by :func:`_near` with ``h`` its bound's factor; else 0."""
+    a, b = W[_at(start, ln)], W[_at(end, ln)]
+    sign = 2.0 * W[_at(flag, ln)] - 1.0
+    slack = h * (abs(W[_at(start + 1, ln)]) + abs(W[_at(end + 1, ln)]))
+    return 1.0 if min(sign * a, sign * b) <= slack else 0.0
+
+
+@njit(inline="always", **OPTIONS)
 def _near(q0, q1, m0, m1):
     """Whether the Hermite interpolant can leave: ``p(theta) >= min(q0, q1) -
     4/27 (|m0| + |m1|)`` on [0, 1], since the value basis is a convex pair there."""
@@ -176,15 +221,8 @@ def detect(stages, W, dead_zone, rectangular):
     A cheap bound (:func:`_near`) over every lane first; only lanes near an edge are
     searched (:func:`first_exit`)."""
     ns = len(stages)
-    X = _rows(ns)
-    near = 0
-    for s in range(ns):
-        for e in range(4):
-            if (e < 2 and dead_zone) or (e >= 2 and rectangular):
-                for ln in range(LANES):
-                    q0, q1, m0, m1 = _exit(stages, W, s, ln, e)
-                    near += 1 if _near(q0, q1, m0, m1) else 0
-    if near == 0:
+    X, P = _rows(ns), _parameters(ns)
+    if not _any_near(stages, W, dead_zone, rectangular):
         return 0
     found = 0
     for ln in range(LANES):
@@ -192,7 +230,7 @@ def detect(stages, W, dead_zone, rectangular):
         if W[_at(X.step, ln)] > 0.0:
             for s in range(ns):
                 for e in range(4):
-                    if e < 2 and not dead_zone:
+                    if e < 2 and not (dead_zone and W[_at(X.p + P.b + s, ln)] != 0.0):
                         continue
                     if e >= 2 and not (rectangular and _switching_stiffness(stages, W, s, ln)):
                         continue
@@ -267,6 +305,7 @@ def switch(stages, W, ln):
     s, e = which // 4, which % 4
     drive, back = X.mode + s, X.mode + ns + s
     if e < 2:
+        W[_at(X.event + 3, ln)] = WAKE
         before = W[_at(drive, ln)] + W[_at(back, ln)]
         flag = drive if e == 0 else back
         W[_at(flag, ln)] = 1.0 - W[_at(flag, ln)]

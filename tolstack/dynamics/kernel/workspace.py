@@ -49,8 +49,9 @@ def _rows(n):
       flank's contact flags, the double-contact flag and its mesh period's index
       (``mode``, 4n rows); per stage its edge functions and their rates at the end of
       the step and at its start (``edge``, ``edge_start``, 6n rows each); per lane the
-      fraction of its step or piece at which it leaves its mode, which edge it crosses
-      and the length of the step left after it [s] (``event``, 3 rows);
+      fraction of its step or piece at which it leaves its mode, which edge it crosses,
+      the time left to the end of the step [s], the steps left in an impact's wake
+      and what its piece of a round of pieces is (``event``, 5 rows);
     - the Fourier coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows
       from ``fourier``).
 
@@ -76,7 +77,7 @@ def _rows(n):
     edge = mode + 4 * n
     edge_start = edge + EDGES * n
     event = edge_start + EDGES * n
-    fourier = event + 3
+    fourier = event + 5
     return Rows(
         state,
         stage_input,
