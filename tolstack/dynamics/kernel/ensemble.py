@@ -90,24 +90,35 @@ def _workspace(stages, x0, params, lo, n_harmonics):
 
 
 @njit(inline="always", **OPTIONS)
-def _stage(stages, W, node, weight, first):
+def _stage(stages, W, node, weight, first, dt):
     """After a stage: ``slope_sum += weight * slope`` (``slope_sum = slope`` for the
     first stage, whose weight is 1) and the next stage input ``stage_input = state +
-    node h slope``, each lane with its step ``h`` (row ``step``)."""
+    node h slope``, the step ``h`` every lane's ``dt`` [s], or where ``dt`` is 0 each
+    lane's own (row ``step``; a piece). The main step's loop is one flat loop over every
+    row and lane: nested, with the row's steps, the kernel took 1.3x as long."""
     X = _rows(len(stages))
+    if dt > 0.0:
+        for j in range(X.state_size * LANES):
+            _stage_at(W, X, j, node * dt, weight, first)
+        return
     for i in range(X.state_size):
         for ln in range(LANES):
-            k = W[_at(X.slope + i, ln)]
-            total = W[_at(X.slope_sum + i, ln)]
-            W[_at(X.slope_sum + i, ln)] = k if first else total + weight * k
-            h = node * W[_at(X.step, ln)]
-            W[_at(X.stage_input + i, ln)] = W[_at(X.state + i, ln)] + h * k
+            _stage_at(W, X, _at(i, ln), node * W[_at(X.step, ln)], weight, first)
 
 
 @njit(inline="always", **OPTIONS)
-def _advance(stages, W):
-    """``state += h/6 (slope_sum + b_4 k_4)`` with each lane's step ``h``, components
-    below ``L.TINY`` flushed to zero, and ``stage_input = state`` for the next step.
+def _stage_at(W, X, j, h, weight, first):
+    """:func:`_stage` of element ``j`` of the state, with step ``node h`` as ``h``."""
+    k = W[X.slope * LANES + j]
+    W[X.slope_sum * LANES + j] = k if first else W[X.slope_sum * LANES + j] + weight * k
+    W[X.stage_input * LANES + j] = W[X.state * LANES + j] + h * k
+
+
+@njit(inline="always", **OPTIONS)
+def _advance(stages, W, dt):
+    """``state += h/6 (slope_sum + b_4 k_4)`` with the step ``h`` of :func:`_stage`,
+    components below ``L.TINY`` flushed to zero, and ``stage_input = state`` for the
+    next step.
 
     Such components are physically zero. A decaying one (a gear in the gap coming to
     rest) would otherwise sink into subnormal numbers, on which x86 arithmetic is a
@@ -118,15 +129,24 @@ def _advance(stages, W):
     flush-to-zero mode; docs/performance.md). NaN is kept (``abs(NaN) < TINY`` is
     false) for the output step's check."""
     X = _rows(len(stages))
+    if dt > 0.0:
+        for j in range(X.state_size * LANES):
+            _advance_at(W, X, j, dt / 6.0)
+        return
     for i in range(X.state_size):
         for ln in range(LANES):
-            sixth = W[_at(X.step, ln)] / 6.0
-            x = W[_at(X.state + i, ln)] + sixth * (
-                W[_at(X.slope_sum + i, ln)] + RK4_B[3] * W[_at(X.slope + i, ln)]
-            )
-            x = 0.0 if abs(x) < L.TINY else x
-            W[_at(X.state + i, ln)] = x
-            W[_at(X.stage_input + i, ln)] = x
+            _advance_at(W, X, _at(i, ln), W[_at(X.step, ln)] / 6.0)
+
+
+@njit(inline="always", **OPTIONS)
+def _advance_at(W, X, j, sixth):
+    """:func:`_advance` of element ``j`` of the state, ``sixth`` its ``h / 6``."""
+    x = W[X.state * LANES + j] + sixth * (
+        W[X.slope_sum * LANES + j] + RK4_B[3] * W[X.slope * LANES + j]
+    )
+    x = 0.0 if abs(x) < L.TINY else x
+    W[X.state * LANES + j] = x
+    W[X.stage_input * LANES + j] = x
 
 
 @njit(inline="always", **OPTIONS)
@@ -204,9 +224,9 @@ def _piece(
                 if W[_at(X.step, ln)] > 0.0:
                     peaks(stages, W, ln)
         if s < 3:
-            _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0)
+            _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0, 0.0)
         elif s == 3:
-            _advance(stages, W)
+            _advance(stages, W, 0.0)
     edges(stages, W, eccentric)
 
 
@@ -243,10 +263,11 @@ def _pieces(
     X = _rows(ns)
     theta, which, rest, wake, kind = X.event, X.event + 1, X.event + 2, X.event + 3, X.event + 4
     for ln in range(LANES):
-        W[_at(X.clock, ln)] = t - dt
-        W[_at(rest, ln)] = dt
         if W[_at(wake, ln)] > 0.0 and W[_at(theta, ln)] == NONE:
             W[_at(theta, ln)], W[_at(which, ln)] = 1.0 / SUBSTEPS, -1.0  # a stop, no switch
+        again = W[_at(theta, ln)] < NONE  # else its step stands
+        W[_at(X.clock, ln)] = t - dt if again else t
+        W[_at(rest, ln)] = dt if again else 0.0
     for round in range(MAX_PIECES):
         last = round == MAX_PIECES - 1
         busy = 0
@@ -288,7 +309,7 @@ def _pieces(
                 if W[_at(which, ln)] >= 0.0:
                     switch(stages, W, ln)
                 _stand(stages, W, ln, dt)
-                W[_at(X.step, ln)] = 0.0  # not searched: its next piece starts here
+                W[_at(X.step, ln)], W[_at(theta, ln)] = 0.0, NONE  # its next piece starts here
         if not last:
             detect(
                 stages, W, backlash_model == L.BACKLASH_DEAD_ZONE, mesh_model == L.MESH_RECTANGULAR
@@ -425,9 +446,9 @@ def _chunk(
                 if i == n_steps:
                     break
             if s < 3:
-                _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0)
+                _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0, dt)
             else:
-                _advance(stages, W)
+                _advance(stages, W, dt)
     for ln in range(width):
         status[lo + ln] = failed[ln]
         if failed[ln]:

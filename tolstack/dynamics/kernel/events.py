@@ -47,7 +47,7 @@ TURN = 2.0 * math.pi
 NONE = 2.0  # the event fraction of a lane that keeps its mode over the step
 BOUND = 4.0 / 27.0  # max of |h10|, |h11| (the Hermite basis of the slopes) on [0, 1]
 BISECTIONS = 60  # halvings of a bracket of at most [0, 1]: below the doubles' spacing
-WAKE = 2.0  # steps in pieces after a flank's event: the rest of its step and the next
+WAKE = 4.0  # steps in pieces after a flank's event: the rest of its step and the next three
 
 
 @njit(inline="always", **OPTIONS)
@@ -168,62 +168,77 @@ def _switching_stiffness(stages, W, s, ln):
 
 @njit(inline="always", **OPTIONS)
 def _any_near(stages, W, dead_zone, rectangular):
-    """Whether any lane is :func:`_near` any edge of its mode, in arithmetic that a loop
-    over lanes vectorises (a flank's sign is irrelevant to the bound; the phase region's
-    bounds of :func:`_region` as ``2 pi (n + (1 - d) share)`` and ``2 pi (n + share +
-    (1 - d) (1 - share))`` for the double-contact flag ``d``)."""
+    """Whether any lane is :func:`_near` any edge of its mode (a flank with a gap), in
+    arithmetic that a loop over lanes vectorises: an integer count (a float sum is not
+    reordered without fast-math), a flank's sign irrelevant to the bound, the phase
+    region's bounds of :func:`_region` as ``2 pi (n + (1 - d) share)`` and ``2 pi (n +
+    share + (1 - d) (1 - share))`` for the double-contact flag ``d``."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
-    near = 0.0
+    near = 0
     for s in range(ns):
         start, end = X.edge_start + EDGES * s, X.edge + EDGES * s
-        for ln in range(LANES):
-            h = BOUND * W[_at(X.step, ln)]
-            if dead_zone:
-                gapped = 1.0 if W[_at(X.p + P.b + s, ln)] != 0.0 else 0.0
-                near += gapped * _flank_near(W, start, end, X.mode + s, h, ln)
-                near += gapped * _flank_near(W, start + 2, end + 2, X.mode + ns + s, h, ln)
-            if rectangular:
+        if dead_zone:
+            for ln in range(LANES):
+                h = BOUND * W[_at(X.step, ln)]
+                gapped = W[_at(X.p + P.b + s, ln)] != 0.0
+                drive = _flank_near(W, start, end, X.mode + s, h, ln)
+                back = _flank_near(W, start + 2, end + 2, X.mode + ns + s, h, ln)
+                near += 1 if gapped & (drive | back) else 0
+        if rectangular:
+            for ln in range(LANES):
+                h = BOUND * W[_at(X.step, ln)]
                 single = 1.0 - W[_at(X.mode + 2 * ns + s, ln)]
                 cell, share = W[_at(X.mode + 3 * ns + s, ln)], W[_at(X.p + P.share + s, ln)]
                 lo = TURN * (cell + single * share)
                 hi = TURN * (cell + share + single * (1.0 - share))
                 a, b = W[_at(start + 4, ln)], W[_at(end + 4, ln)]
                 slack = h * (abs(W[_at(start + 5, ln)]) + abs(W[_at(end + 5, ln)]))
-                near += 1.0 if min(a - lo, b - lo) <= slack else 0.0
-                near += 1.0 if min(hi - a, hi - b) <= slack else 0.0
-    return near > 0.0
+                near += 1 if (min(a - lo, b - lo) < slack) | (min(hi - a, hi - b) < slack) else 0
+    return near > 0
 
 
 @njit(inline="always", **OPTIONS)
 def _flank_near(W, start, end, flag, h, ln):
-    """1 where a flank's overlap (rows ``start``, ``end``, its rate the next) may cross
-    zero in the step, by :func:`_near` with ``h`` its bound's factor; else 0."""
+    """Whether a flank's overlap (rows ``start``, ``end``, its rate the next) may cross
+    zero in the step, by :func:`_near` with ``h`` its bound's factor."""
     a, b = W[_at(start, ln)], W[_at(end, ln)]
     sign = 2.0 * W[_at(flag, ln)] - 1.0
     slack = h * (abs(W[_at(start + 1, ln)]) + abs(W[_at(end + 1, ln)]))
-    return 1.0 if min(sign * a, sign * b) <= slack else 0.0
+    return min(sign * a, sign * b) < slack
 
 
 @njit(inline="always", **OPTIONS)
 def _near(q0, q1, m0, m1):
-    """Whether the Hermite interpolant can leave: ``p(theta) >= min(q0, q1) -
-    4/27 (|m0| + |m1|)`` on [0, 1], since the value basis is a convex pair there."""
-    return min(q0, q1) <= BOUND * (abs(m0) + abs(m1))
+    """Whether the Hermite interpolant can leave (be negative): ``p(theta) >= min(q0,
+    q1) - 4/27 (|m0| + |m1|)`` on [0, 1], since the value basis is a convex pair there;
+    an edge at rest on 0 stays there."""
+    return min(q0, q1) < BOUND * (abs(m0) + abs(m1))
 
 
-@njit(**OPTIONS)
+@njit(inline="always", **OPTIONS)
 def detect(stages, W, dead_zone, rectangular):
     """Each lane's first event in its step or piece (lanes with ``h > 0``): its
     fraction ``theta`` of the step and the edge ``4 s + e`` it crosses, into rows
     ``event`` (``NONE`` where it keeps its mode); the number of lanes with one.
 
-    A cheap bound (:func:`_near`) over every lane first; only lanes near an edge are
-    searched (:func:`first_exit`)."""
+    A cheap bound over every lane first (:func:`_any_near`, inlined into the step:
+    a call that takes the workspace costs two atomic operations, as much as the rest of
+    the test); only where a lane may leave are lanes searched (:func:`search`)."""
+    if _any_near(stages, W, dead_zone, rectangular):
+        return search(stages, W, dead_zone, rectangular)
+    X = _rows(len(stages))
+    for ln in range(LANES):
+        W[_at(X.event, ln)] = NONE
+    return 0
+
+
+@njit(**OPTIONS)
+def search(stages, W, dead_zone, rectangular):
+    """:func:`detect`'s search of each lane near an edge (:func:`_near`) for its first
+    exit (:func:`first_exit`)."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
-    if not _any_near(stages, W, dead_zone, rectangular):
-        return 0
     found = 0
     for ln in range(LANES):
         first, which = NONE, -1.0
