@@ -118,7 +118,8 @@ def _stage_at(W, X, j, h, weight, first):
 def _advance(stages, W, dt):
     """``state += h/6 (slope_sum + b_4 k_4)`` with the step ``h`` of :func:`_stage`,
     components below ``L.TINY`` flushed to zero, and ``stage_input = state`` for the
-    next step.
+    next step; a main step (``dt`` > 0) keeps the state it starts from in rows
+    ``start``, for a step done again in pieces (:func:`_pieces`).
 
     Such components are physically zero. A decaying one (a gear in the gap coming to
     rest) would otherwise sink into subnormal numbers, on which x86 arithmetic is a
@@ -131,6 +132,7 @@ def _advance(stages, W, dt):
     X = _rows(len(stages))
     if dt > 0.0:
         for j in range(X.state_size * LANES):
+            W[X.start * LANES + j] = W[X.state * LANES + j]
             _advance_at(W, X, j, dt / 6.0)
         return
     for i in range(X.state_size):
@@ -172,18 +174,6 @@ def _save_start(stages, W, ln):
 
 
 @njit(inline="always", **OPTIONS)
-def _save_starts(stages, W):
-    """Every lane's state and edges as the start of its next step (rows ``start``,
-    ``edge_start``): two flat copies."""
-    ns = len(stages)
-    X = _rows(ns)
-    for j in range(X.state_size * LANES):
-        W[X.start * LANES + j] = W[X.state * LANES + j]
-    for j in range(EDGES * ns * LANES):
-        W[X.edge_start * LANES + j] = W[X.edge * LANES + j]
-
-
-@njit(inline="always", **OPTIONS)
 def _piece(
     stages,
     W,
@@ -203,8 +193,11 @@ def _piece(
     """One RK4 step of each lane's own length ``h`` (row ``step``, 0: it stands still)
     from its time ``clock`` in its mode, then the right-hand side and the edges at its
     end: a piece of a step split at an event (:func:`_pieces`). The peaks take the mesh
-    state at both ends, so that a force that jumps at an event counts on both sides."""
+    state at both ends, so that a force that jumps at an event counts on both sides.
+    Whether a lane may have left its mode in it (:func:`.events.edges`)."""
     X = _rows(len(stages))
+    dead_zone = backlash_model == L.BACKLASH_DEAD_ZONE
+    rectangular = mesh_model == L.MESH_RECTANGULAR
     for s in range(5):
         _excite(stages, W, RK4_C[min(s, 3)], load_const, load_steps, motor_const, motor_steps)
         rhs(
@@ -227,7 +220,7 @@ def _piece(
             _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0, 0.0)
         elif s == 3:
             _advance(stages, W, 0.0)
-    edges(stages, W, eccentric)
+    return edges(stages, W, eccentric, dead_zone, rectangular)
 
 
 @njit(**OPTIONS)
@@ -288,7 +281,7 @@ def _pieces(
                 W[_at(X.step, ln)], W[_at(kind, ln)] = 0.0, IDLE
         if busy == 0:
             break
-        _piece(
+        near = _piece(
             stages,
             W,
             mesh_model,
@@ -312,7 +305,11 @@ def _pieces(
                 W[_at(X.step, ln)], W[_at(theta, ln)] = 0.0, NONE  # its next piece starts here
         if not last:
             detect(
-                stages, W, backlash_model == L.BACKLASH_DEAD_ZONE, mesh_model == L.MESH_RECTANGULAR
+                stages,
+                W,
+                near,
+                backlash_model == L.BACKLASH_DEAD_ZONE,
+                mesh_model == L.MESH_RECTANGULAR,
             )
         for ln in range(LANES):
             if W[_at(kind, ln)] == TRY and (last or W[_at(theta, ln)] == NONE):
@@ -392,7 +389,7 @@ def _chunk(
     if dead_zone or rectangular:
         if len(eccentric):
             _runout(stages, W)
-        edges(stages, W, eccentric)
+        edges(stages, W, eccentric, dead_zone, rectangular)
         initial_modes(stages, W)
     failed = np.zeros(LANES, dtype=np.int8)
     # RK4 stage s of step i at t + RK4_C[s] dt; stage 0, at the state, also gives the
@@ -419,8 +416,8 @@ def _chunk(
             )
             if s == 0:
                 if dead_zone or rectangular:
-                    edges(stages, W, eccentric)
-                    found = detect(stages, W, dead_zone, rectangular) if i > 0 else 0
+                    near = edges(stages, W, eccentric, dead_zone, rectangular) and i > 0
+                    found = detect(stages, W, near, dead_zone, rectangular)
                     if found + _in_wake(stages, W) > 0:
                         _pieces(
                             stages,
@@ -439,7 +436,6 @@ def _chunk(
                             motor_const,
                             motor_steps,
                         )
-                    _save_starts(stages, W)
                 accumulate(stages, W)
                 if i % every == 0:
                     output(stages, W, failed, channels, out, lo, width, i // every)

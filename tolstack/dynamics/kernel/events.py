@@ -66,15 +66,22 @@ def deflection(stages, W, row, s, ln):
 
 
 @njit(inline="always", **OPTIONS)
-def edges(stages, W, eccentric):
+def edges(stages, W, eccentric, dead_zone, rectangular):
     """Every stage's edge functions at the state (rows ``state``; the runout rows of
-    its right-hand side's evaluation where ``eccentric``) into rows ``edge``."""
+    its right-hand side's evaluation where ``eccentric``) into rows ``edge``, the ones
+    they replace into ``edge_start`` (the start of the step just made); whether any
+    lane may have left its mode in that step by the bound of :func:`_near`, in the same
+    loop (an integer count: a float sum is not reordered without fast-math, and the
+    loop would not vectorise)."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     dof = _dof(ns)
+    near = 0
     for s in range(ns):
-        e, r = X.edge + EDGES * s, X.runout + 4 * s
+        e, e0, r = X.edge + EDGES * s, X.edge_start + EDGES * s, X.runout + 4 * s
         for ln in range(LANES):
+            for k in range(EDGES):
+                W[_at(e0 + k, ln)] = W[_at(e + k, ln)]
             d = deflection(stages, W, X.state, s, ln)
             rate = deflection(stages, W, X.state + dof, s, ln)
             gap, dgap = W[_at(X.p + P.b + s, ln)], 0.0
@@ -88,6 +95,32 @@ def edges(stages, W, eccentric):
             W[_at(e + 2, ln)], W[_at(e + 3, ln)] = -(d + gap), -(rate + dgap)
             W[_at(e + 4, ln)] = zp * W[_at(X.state + 2 * s + 1, ln)]
             W[_at(e + 5, ln)] = zp * W[_at(X.state + dof + 2 * s + 1, ln)]
+            h = BOUND * W[_at(X.step, ln)]
+            if dead_zone:
+                gapped = W[_at(X.p + P.b + s, ln)] != 0.0
+                drive = _flank_near(W, e0, e, X.mode + s, h, ln)
+                back = _flank_near(W, e0 + 2, e + 2, X.mode + ns + s, h, ln)
+                near += 1 if gapped & (drive | back) else 0
+            if rectangular:
+                near += 1 if _phase_near(stages, W, e0, e, s, h, ln) else 0
+    return near > 0
+
+
+@njit(inline="always", **OPTIONS)
+def _phase_near(stages, W, start, end, s, h, ln):
+    """Whether stage ``s``'s mesh phase (rows ``start``, ``end`` + 4, its rate the next)
+    may leave its region in the step, by :func:`_near` with ``h`` its bound's factor;
+    the region's bounds of :func:`_region` in arithmetic, ``2 pi (n + (1 - d) share)``
+    and ``2 pi (n + share + (1 - d) (1 - share))`` for the double-contact flag ``d``."""
+    ns = len(stages)
+    X, P = _rows(ns), _parameters(ns)
+    single = 1.0 - W[_at(X.mode + 2 * ns + s, ln)]
+    cell, share = W[_at(X.mode + 3 * ns + s, ln)], W[_at(X.p + P.share + s, ln)]
+    lo = TURN * (cell + single * share)
+    hi = TURN * (cell + share + single * (1.0 - share))
+    a, b = W[_at(start + 4, ln)], W[_at(end + 4, ln)]
+    slack = h * (abs(W[_at(start + 5, ln)]) + abs(W[_at(end + 5, ln)]))
+    return (min(a - lo, b - lo) < slack) | (min(hi - a, hi - b) < slack)
 
 
 @njit(inline="always", **OPTIONS)
@@ -167,38 +200,6 @@ def _switching_stiffness(stages, W, s, ln):
 
 
 @njit(inline="always", **OPTIONS)
-def _any_near(stages, W, dead_zone, rectangular):
-    """Whether any lane is :func:`_near` any edge of its mode (a flank with a gap), in
-    arithmetic that a loop over lanes vectorises: an integer count (a float sum is not
-    reordered without fast-math), a flank's sign irrelevant to the bound, the phase
-    region's bounds of :func:`_region` as ``2 pi (n + (1 - d) share)`` and ``2 pi (n +
-    share + (1 - d) (1 - share))`` for the double-contact flag ``d``."""
-    ns = len(stages)
-    X, P = _rows(ns), _parameters(ns)
-    near = 0
-    for s in range(ns):
-        start, end = X.edge_start + EDGES * s, X.edge + EDGES * s
-        if dead_zone:
-            for ln in range(LANES):
-                h = BOUND * W[_at(X.step, ln)]
-                gapped = W[_at(X.p + P.b + s, ln)] != 0.0
-                drive = _flank_near(W, start, end, X.mode + s, h, ln)
-                back = _flank_near(W, start + 2, end + 2, X.mode + ns + s, h, ln)
-                near += 1 if gapped & (drive | back) else 0
-        if rectangular:
-            for ln in range(LANES):
-                h = BOUND * W[_at(X.step, ln)]
-                single = 1.0 - W[_at(X.mode + 2 * ns + s, ln)]
-                cell, share = W[_at(X.mode + 3 * ns + s, ln)], W[_at(X.p + P.share + s, ln)]
-                lo = TURN * (cell + single * share)
-                hi = TURN * (cell + share + single * (1.0 - share))
-                a, b = W[_at(start + 4, ln)], W[_at(end + 4, ln)]
-                slack = h * (abs(W[_at(start + 5, ln)]) + abs(W[_at(end + 5, ln)]))
-                near += 1 if (min(a - lo, b - lo) < slack) | (min(hi - a, hi - b) < slack) else 0
-    return near > 0
-
-
-@njit(inline="always", **OPTIONS)
 def _flank_near(W, start, end, flag, h, ln):
     """Whether a flank's overlap (rows ``start``, ``end``, its rate the next) may cross
     zero in the step, by :func:`_near` with ``h`` its bound's factor."""
@@ -217,15 +218,15 @@ def _near(q0, q1, m0, m1):
 
 
 @njit(inline="always", **OPTIONS)
-def detect(stages, W, dead_zone, rectangular):
+def detect(stages, W, near, dead_zone, rectangular):
     """Each lane's first event in its step or piece (lanes with ``h > 0``): its
     fraction ``theta`` of the step and the edge ``4 s + e`` it crosses, into rows
     ``event`` (``NONE`` where it keeps its mode); the number of lanes with one.
 
-    A cheap bound over every lane first (:func:`_any_near`, inlined into the step:
-    a call that takes the workspace costs two atomic operations, as much as the rest of
-    the test); only where a lane may leave are lanes searched (:func:`search`)."""
-    if _any_near(stages, W, dead_zone, rectangular):
+    Where no lane is ``near`` an edge (the bound of :func:`edges`) none has one; else
+    lanes are searched (:func:`search`, a call: it takes the workspace, two atomic
+    operations, as much as the bound's loop, and is made only then)."""
+    if near:
         return search(stages, W, dead_zone, rectangular)
     X = _rows(len(stages))
     for ln in range(LANES):
