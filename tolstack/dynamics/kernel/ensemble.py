@@ -35,7 +35,7 @@ from tolstack.dynamics.kernel.equations import _runout, rhs
 from tolstack.dynamics.kernel.events import NONE, detect, edges, initial_modes, switch
 from tolstack.dynamics.kernel.excitation import step_sum
 from tolstack.dynamics.kernel.mesh import fourier_coefficients
-from tolstack.dynamics.kernel.record import accumulate, output, peaks
+from tolstack.dynamics.kernel.record import accumulate, output, peaks, refine
 from tolstack.dynamics.kernel.workspace import (
     EDGES,
     LANES,
@@ -270,6 +270,8 @@ def _pieces(
                 for i in range(X.state_size):
                     W[_at(X.state + i, ln)] = W[_at(X.start + i, ln)]
                     W[_at(X.stage_input + i, ln)] = W[_at(X.start + i, ln)]
+                for i in range(EDGES * ns):  # so that the piece's edges start there
+                    W[_at(X.edge + i, ln)] = W[_at(X.edge_start + i, ln)]
                 W[_at(X.step, ln)] = W[_at(theta, ln)] * W[_at(X.step, ln)]
                 W[_at(kind, ln)], busy = TO_EVENT, busy + 1
             elif left > 0.0:
@@ -281,7 +283,7 @@ def _pieces(
                 W[_at(X.step, ln)], W[_at(kind, ln)] = 0.0, IDLE
         if busy == 0:
             break
-        near = _piece(
+        near, peaky = _piece(
             stages,
             W,
             mesh_model,
@@ -297,6 +299,8 @@ def _pieces(
             motor_const,
             motor_steps,
         )
+        if peaky:
+            refine(stages, W, TO_EVENT, False)
         for ln in range(LANES):
             if W[_at(kind, ln)] == TO_EVENT:
                 if W[_at(which, ln)] >= 0.0:
@@ -311,6 +315,8 @@ def _pieces(
                 backlash_model == L.BACKLASH_DEAD_ZONE,
                 mesh_model == L.MESH_RECTANGULAR,
             )
+        if peaky:
+            refine(stages, W, TRY, not last)
         for ln in range(LANES):
             if W[_at(kind, ln)] == TRY and (last or W[_at(theta, ln)] == NONE):
                 _stand(stages, W, ln, dt)
@@ -416,8 +422,10 @@ def _chunk(
             )
             if s == 0:
                 if dead_zone or rectangular:
-                    near = edges(stages, W, eccentric, dead_zone, rectangular) and i > 0
-                    found = detect(stages, W, near, dead_zone, rectangular)
+                    near, peaky = edges(stages, W, eccentric, dead_zone, rectangular)
+                    found = detect(stages, W, near and i > 0, dead_zone, rectangular)
+                    if peaky and i > 0:
+                        refine(stages, W, -1.0, True)
                     if found + _in_wake(stages, W) > 0:
                         _pieces(
                             stages,

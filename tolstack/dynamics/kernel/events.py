@@ -76,7 +76,7 @@ def edges(stages, W, eccentric, dead_zone, rectangular):
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     dof = _dof(ns)
-    near = 0
+    near, peaky = 0, 0
     for s in range(ns):
         e, e0, r = X.edge + EDGES * s, X.edge_start + EDGES * s, X.runout + 4 * s
         for ln in range(LANES):
@@ -96,6 +96,7 @@ def edges(stages, W, eccentric, dead_zone, rectangular):
             W[_at(e + 4, ln)] = zp * W[_at(X.state + 2 * s + 1, ln)]
             W[_at(e + 5, ln)] = zp * W[_at(X.state + dof + 2 * s + 1, ln)]
             h = BOUND * W[_at(X.step, ln)]
+            peaky += 1 if _force_edges(stages, W, e0, e, s, h, ln, rectangular) else 0
             if dead_zone:
                 gapped = W[_at(X.p + P.b + s, ln)] != 0.0
                 drive = _flank_near(W, e0, e, X.mode + s, h, ln)
@@ -103,7 +104,42 @@ def edges(stages, W, eccentric, dead_zone, rectangular):
                 near += 1 if gapped & (drive | back) else 0
             if rectangular:
                 near += 1 if _phase_near(stages, W, e0, e, s, h, ln) else 0
-    return near > 0
+    return near > 0, peaky > 0 and rectangular and not len(eccentric)
+
+
+@njit(inline="always", **OPTIONS)
+def _force_edges(stages, W, start, end, s, h, ln, rectangular):
+    """Stage ``s``'s mesh force and deflection with their rates at the state (the
+    right-hand side's evaluation there: rows ``aux`` and ``slope``) into its edge rows
+    6-9; whether either may have peaked above its running peak in the step from
+    ``start`` (:func:`_near`'s bound, ``h`` its factor). In a held mode the force is
+    ``(d + b)(k delta' + c delta'')`` for the closed flanks' count ``d + b`` and the
+    mode's stiffness ``k``: held to the rectangular stiffness without runout (the
+    Fourier stiffness's and the runout's own rates are not kept)."""
+    ns = len(stages)
+    X, P, M = _rows(ns), _parameters(ns), _metrics(ns)
+    dof = _dof(ns)
+    rate = deflection(stages, W, X.state + dof, s, ln)
+    acceleration = deflection(stages, W, X.slope + dof, s, ln)
+    if rectangular:
+        double = W[_at(X.mode + 2 * ns + s, ln)] != 0.0
+        k = W[_at(X.p + P.kd + s, ln)] if double else W[_at(X.p + P.ks + s, ln)]
+    else:
+        k = W[_at(X.stiff + s, ln)]
+    closed = W[_at(X.mode + s, ln)] + W[_at(X.mode + ns + s, ln)]
+    force, delta = W[_at(X.aux + ns + s, ln)], W[_at(X.aux + s, ln)]
+    W[_at(end + 6, ln)] = force
+    W[_at(end + 7, ln)] = closed * (k * rate + W[_at(X.p + P.ct + s, ln)] * acceleration)
+    W[_at(end + 8, ln)], W[_at(end + 9, ln)] = delta, rate
+    f_peak = max(abs(W[_at(start + 6, ln)]), abs(force)) + h * (
+        abs(W[_at(start + 7, ln)]) + abs(W[_at(end + 7, ln)])
+    )
+    d_peak = max(abs(W[_at(start + 8, ln)]), abs(delta)) + h * (
+        abs(W[_at(start + 9, ln)]) + abs(rate)
+    )
+    return (f_peak > W[_at(X.metric + M.force_peak + s, ln)]) | (
+        d_peak > W[_at(X.metric + M.dte_peak + s, ln)]
+    )
 
 
 @njit(inline="always", **OPTIONS)
@@ -269,6 +305,35 @@ def _hermite(q0, q1, m0, m1, t):
     return ((a * t + b) * t + m0) * t + q0
 
 
+@njit(inline="always", **OPTIONS)
+def turning_points(q0, q1, m0, m1):
+    """The cubic Hermite interpolant's turning points, the roots of ``3 a t^2 + 2 b t +
+    m0``, in order (``NONE`` for each one it lacks)."""
+    a = 2.0 * (q0 - q1) + m0 + m1
+    b = 3.0 * (q1 - q0) - 2.0 * m0 - m1
+    t1, t2 = NONE, NONE
+    if a != 0.0:
+        disc = b * b - 3.0 * a * m0
+        if disc > 0.0:
+            root = math.sqrt(disc)
+            r1, r2 = (-b - root) / (3.0 * a), (-b + root) / (3.0 * a)
+            t1, t2 = min(r1, r2), max(r1, r2)
+    elif b != 0.0:
+        t1 = -m0 / (2.0 * b)
+    return t1, t2
+
+
+@njit(inline="always", **OPTIONS)
+def hermite_peak(q0, q1, m0, m1):
+    """The largest ``|p|`` of the cubic Hermite interpolant at its turning points
+    within (0, 1) (its ends are the samples themselves); 0 where it has none."""
+    peak = 0.0
+    for t in turning_points(q0, q1, m0, m1):
+        if 0.0 < t < 1.0:
+            peak = max(peak, abs(_hermite(q0, q1, m0, m1, t)))
+    return peak
+
+
 @njit(**OPTIONS)
 def first_exit(q0, q1, m0, m1):
     """The first ``theta`` in [0, 1] past which the cubic Hermite interpolant of an edge
@@ -282,18 +347,7 @@ def first_exit(q0, q1, m0, m1):
     if q0 < 0.0 and q1 < 0.0:
         return 0.0
     q0 = max(q0, 0.0)
-    a = 2.0 * (q0 - q1) + m0 + m1
-    b = 3.0 * (q1 - q0) - 2.0 * m0 - m1
-    # the turning points: 3 a t^2 + 2 b t + m0 = 0 within (0, 1), in order
-    t1, t2 = NONE, NONE
-    if a != 0.0:
-        disc = b * b - 3.0 * a * m0
-        if disc > 0.0:
-            root = math.sqrt(disc)
-            r1, r2 = (-b - root) / (3.0 * a), (-b + root) / (3.0 * a)
-            t1, t2 = min(r1, r2), max(r1, r2)
-    elif b != 0.0:
-        t1 = -m0 / (2.0 * b)
+    t1, t2 = turning_points(q0, q1, m0, m1)
     lo = 0.0
     for hi in (t1, t2, 1.0):
         if not lo < hi <= 1.0:

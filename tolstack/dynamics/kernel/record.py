@@ -9,7 +9,9 @@ import numpy as np
 from numba import njit
 
 from tolstack.dynamics.kernel import layout as L
+from tolstack.dynamics.kernel.events import NONE, hermite_peak
 from tolstack.dynamics.kernel.workspace import (
+    EDGES,
     LANES,
     OPTIONS,
     _at,
@@ -37,6 +39,39 @@ def peaks(stages, W, ln):
     """:func:`_peak` of every stage in lane ``ln`` (at an event)."""
     for s in range(len(stages)):
         _peak(stages, W, s, ln)
+
+
+@njit(**OPTIONS)
+def refine(stages, W, kind, standing):
+    """The peaks of each stage's |mesh force| and |deflection| between the ends of the
+    step or piece just made: their cubic Hermite interpolants over it (edge rows 6-9
+    at both ends, :func:`.events.edges`) at their turning points, so that a peak inside
+    a contact converges at the interpolant's ``O(h^4)``, not the samples' ``O(h^2)``.
+    The lanes whose piece is of ``kind`` (row ``event + 4``), or with ``kind`` < 0 those
+    of a main step not done again in pieces (row ``event + 3``, an impact's wake, 0);
+    ``standing``: only those with no event in it (row ``event``)."""
+    ns = len(stages)
+    X, M = _rows(ns), _metrics(ns)
+    for ln in range(LANES):
+        if kind < 0.0:
+            take = W[_at(X.event + 3, ln)] == 0.0
+        else:
+            take = W[_at(X.event + 4, ln)] == kind
+        take &= W[_at(X.event, ln)] == NONE or not standing
+        h = W[_at(X.step, ln)]
+        if not take or h == 0.0:
+            continue
+        for s in range(ns):
+            a, b = X.edge_start + EDGES * s, X.edge + EDGES * s
+            for k, metric in ((6, M.force_peak), (8, M.dte_peak)):
+                peak = hermite_peak(
+                    W[_at(a + k, ln)],
+                    W[_at(b + k, ln)],
+                    h * W[_at(a + k + 1, ln)],
+                    h * W[_at(b + k + 1, ln)],
+                )
+                row = X.metric + metric + s
+                W[_at(row, ln)] = max(W[_at(row, ln)], peak)
 
 
 @njit(inline="always", **OPTIONS)

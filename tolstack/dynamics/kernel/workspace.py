@@ -12,7 +12,9 @@ from tolstack.dynamics.kernel import layout as L
 LANES = 16  # realizations side by side (the row stride of the workspace)
 CACHE_LINE = 64  # bytes, the alignment of the workspace
 OPTIONS = {"error_model": "numpy", "cache": True}
-EDGES = 6  # edge rows a stage: each flank's overlap and its rate, the mesh phase and its rate
+# edge rows a stage: each flank's overlap and its rate, the mesh phase and its rate, the
+# mesh force and the deflection with their rates (for the peaks between step ends)
+EDGES = 10
 
 _parameters = njit(inline="always", **OPTIONS)(L.parameters)
 _metrics = njit(inline="always", **OPTIONS)(L.metrics)
