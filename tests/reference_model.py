@@ -134,6 +134,30 @@ def mesh_force(P, s, delta, ddelta, phase):
     return k * (delta - math.copysign(b, delta)) + c * ddelta
 
 
+def frozen_force(P, s, delta, ddelta, contact, region):
+    """Stage ``s``'s mesh force [N] in a frozen mode: the dead zone's branch ``contact``
+    (+1 drive flank, ``k (delta - b) + c ddelta``; 0 gap, none; -1 back flank,
+    ``k (delta + b) + c ddelta``) whatever ``delta`` [m] is, and the rectangular
+    stiffness of mesh-phase ``region`` (:func:`region`): ``k_d`` even, ``k_s`` odd."""
+    if contact == 0:
+        return 0.0 * delta
+    k = P["kd"][s] if region % 2 == 0 else P["ks"][s]
+    return k * (delta - contact * P["b"][s]) + P["ct"][s] * ddelta
+
+
+def region(P, s, phase):
+    """The rectangular stiffness's region of stage ``s`` at mesh phase ``phase`` [rad]:
+    ``2n`` on the double contact ``[2 pi n, 2 pi (n + share))``, ``2n + 1`` on the
+    single contact after it; :func:`boundary` is where region ``m`` starts."""
+    n = math.floor(phase / (2 * math.pi))
+    return 2 * n + int(phase / (2 * math.pi) - n >= P["share"][s])
+
+
+def boundary(P, s, m):
+    """Mesh phase [rad] where stage ``s``'s stiffness region ``m`` starts."""
+    return 2 * math.pi * (m // 2 + P["share"][s] * (m % 2))
+
+
 def deflections(P, th, y):
     """Each stage's mesh deflection ``rb_p theta_p - rb_w theta_w - y_p + y_w``."""
     rb = P["rb"]
@@ -159,15 +183,18 @@ def rhs(t, x, P, motor_speed=0.0, load_torque=lambda t: 0.0):
     return np.r_[v, a]
 
 
-def torques(t, x, P, load_torque, motor_torque=lambda t: 0.0):
+def torques(t, x, P, load_torque, motor_torque=lambda t: 0.0, mode=None):
     """Every torque [N m] on each rotation but its Coulomb friction (the motor torque
-    on the motor), and each gear centre's force [N]."""
+    on the motor), and each gear centre's force [N]; with ``mode``, each stage's
+    ``(contact, region)``, the mesh forces of :func:`frozen_force`."""
     rot, gears = size(P)
     dof = rot + gears
     th, y, w, u = x[:rot], x[rot:dof], x[dof : dof + rot], x[dof + rot :]
     rb, k, c = P["rb"], P["k"], P["c"]
     pairs = enumerate(zip(deflections(P, th, y), deflections(P, w, u), strict=True))
-    if np.any(P["e"] > 0.0):
+    if mode is not None:
+        F = [frozen_force(P, s, d, dd, *mode[s]) for s, (d, dd) in pairs]
+    elif np.any(P["e"] > 0.0):
         F = [eccentric_force(P, s, d, dd, th, w) for s, (d, dd) in pairs]
     else:
         F = [mesh_force(P, s, d, dd, P["z"][s] * th[2 * s + 1]) for s, (d, dd) in pairs]
@@ -260,6 +287,173 @@ def stick_slip(P, x0, times, motor_torque, load_torque=lambda t: 0.0, max_step=1
                     x[dof + i] = 0.0
                     mode[k] = moving(t, x, i, mode[k] == 0)
     return np.concatenate(pieces, axis=1), events
+
+
+def affine(P, mode, motor_speed=0.0, torque_driven=False):
+    """The train in a frozen ``mode`` (:func:`frozen_force` per stage) is linear:
+    ``dx/dt = A x + f0`` without the excitations; ``(A, f0)`` from :func:`torques` by
+    unit states. The motor turns at ``motor_speed`` [rad/s] or, ``torque_driven``, is a
+    free inertia; no Coulomb friction."""
+    rot, gears = size(P)
+    dof = rot + gears
+
+    def f(x):
+        torque, lateral = torques(0.0, x, P, lambda t: 0.0, mode=mode)
+        a, v = np.r_[torque / P["J"], lateral / P["m"]], x[dof:].copy()
+        if not torque_driven:
+            a[0], v[0] = 0.0, motor_speed
+        return np.r_[v, a]
+
+    f0 = f(np.zeros(2 * dof))
+    return np.column_stack([f(e) - f0 for e in np.eye(2 * dof)]), f0
+
+
+def located(
+    P, x0, times, motor_speed=0.0, load_torque=None, motor_torque=None, breaks=(), max_step=1e-6
+):
+    """The dead-zone train of rectangular mesh stiffness and no Coulomb friction, event
+    by event: between events each stage's mode (its contact +1 / 0 / -1 and stiffness
+    region) is frozen and the train linear (:func:`affine`), integrated by DOP853
+    (rtol 1e-11, steps of at most ``max_step`` [s]); an event is an edge ``delta = +-b``
+    [m] or a region boundary of the mesh phase ``z theta_p`` crossed (terminal, the mode
+    switched at it), ``breaks`` [s] the excitations' kinks (the Step ends), where a piece
+    ends too. The motor is torque-driven under ``motor_torque(t)`` [N m] where given,
+    else turns at ``motor_speed`` [rad/s]; ``load_torque(t)`` [N m] on the load.
+    Returns a dict: ``x`` the states at ``times`` [s] (from ``x0`` at 0), shape (state,
+    len(times)); per stage ``impacts`` (gap into contact) and ``losses`` (contact into
+    gap), ``force_peak`` [N] the peak ``|F|`` (in the new mode at each event too; the
+    dense output sampled 8 times a step, its largest sample refined) and
+    ``deflection_peak`` [m] the peak ``|delta|``; ``events`` their total number."""
+    from scipy import integrate, optimize
+
+    if np.any(P["tc"] > 0.0) or (P["mesh"], P["backlash"]) != ("rectangular", "dead_zone"):
+        raise ValueError("located: a dead-zone, rectangular train without Coulomb friction")
+    rot, gears = size(P)
+    dof, N = rot + gears, P["N"]
+    D = np.array(deflections(P, np.eye(2 * dof)[:rot], np.eye(2 * dof)[rot:dof]))  # delta = D x
+    dD = np.c_[np.zeros((N, dof)), D[:, :dof]]  # its rate
+    pinion = np.eye(2 * dof)[[2 * s + 1 for s in range(N)]] * np.asarray(P["z"])[:, None]
+    load = (lambda t: 0.0) if load_torque is None else load_torque
+    drive = motor_torque is not None
+    systems = {}
+
+    def system(mode):
+        if mode not in systems:
+            systems[mode] = affine(P, mode, motor_speed, drive)
+        return systems[mode]
+
+    def rhs(t, x, A, f0):
+        dx = A @ x + f0
+        dx[dof + rot - 1] -= load(t) / P["J"][-1]
+        if drive:
+            dx[dof] += motor_torque(t) / P["J"][0]
+        return dx
+
+    def edge(row, level, direction, s, change, closed=False):
+        """The event of ``row @ x`` passing ``level`` in ``direction``; ``closed``: the
+        level itself belongs to the mode left (an edge of the gap; a region's start)."""
+
+        def g(t, x, *args):
+            v = row @ x - level
+            return -direction * 1e-300 if closed and v == 0.0 else v
+
+        g.terminal, g.direction, g.change = True, direction, (s, change)
+        return g
+
+    def hooks(mode):
+        out = []
+        for s, (contact, m) in enumerate(mode):
+            b = P["b"][s]
+            if contact == 0:  # a gap closes on the drive or on the back flank
+                out += [
+                    edge(D[s], b, 1.0, s, ("contact", 1), closed=True),
+                    edge(D[s], -b, -1.0, s, ("contact", -1), closed=True),
+                ]
+            else:  # a flank lets go
+                out.append(edge(D[s], contact * b, -contact, s, ("contact", 0)))
+            out += [  # the mesh phase leaves its stiffness region, forward or back
+                edge(pinion[s], boundary(P, s, m + 1), 1.0, s, ("region", m + 1)),
+                edge(pinion[s], boundary(P, s, m), -1.0, s, ("region", m - 1), closed=True),
+            ]
+        return out
+
+    def peak(value, sol, t0, t1):
+        """The largest ``|value(x)|`` on the piece [t0, t1]: dense samples, refined."""
+        g = np.unique(np.r_[t0, sol.t[(sol.t > t0) & (sol.t < t1)], t1])
+        grid = np.unique(g[:-1, None] + np.diff(g)[:, None] * np.linspace(0.0, 1.0, 9))
+        v = np.abs(value(sol.sol(grid)))
+        j, best = np.argmax(v, axis=1), v.max(axis=1)
+        for s in range(N):
+            lo, hi = grid[max(j[s] - 1, 0)], grid[min(j[s] + 1, grid.size - 1)]
+            if hi > lo:
+                r = optimize.minimize_scalar(
+                    lambda t, s=s: -abs(value(sol.sol(t))[s]),
+                    bounds=(lo, hi),
+                    method="bounded",
+                    options={"xatol": 1e-14},
+                )
+                best[s] = max(best[s], -r.fun)
+        return best
+
+    x = np.array(x0, dtype=float)
+    mode = tuple(
+        (int(np.sign(d)) if abs(d) > P["b"][s] else 0, region(P, s, pinion[s] @ x))
+        for s, d in enumerate(D @ x)
+    )
+    stops = np.unique(np.r_[[b for b in breaks if 0.0 < b < times[-1]], times[-1]])
+    t, pieces, events = 0.0, [], 0
+    impacts, losses = np.zeros(N, dtype=int), np.zeros(N, dtype=int)
+    force_peak, deflection_peak = np.zeros(N), np.zeros(N)
+    while t < times[-1]:
+        A, f0 = system(mode)
+        events_now = hooks(mode)
+        sol = integrate.solve_ivp(
+            rhs,
+            (t, stops[stops > t][0]),
+            x,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-20,
+            events=events_now,
+            dense_output=True,
+            args=(A, f0),
+            max_step=max_step,
+        )
+        assert sol.success, sol.message
+        t1 = sol.t[-1]
+
+        def force(X, mode=mode):
+            return np.array([frozen_force(P, s, D[s] @ X, dD[s] @ X, *mode[s]) for s in range(N)])
+
+        if t1 > t:  # else an event at the piece's start
+            force_peak = np.maximum(force_peak, peak(force, sol, t, t1))
+            deflection_peak = np.maximum(deflection_peak, peak(lambda X: D @ X, sol, t, t1))
+            inside = (times >= t) if not pieces else (times > t)
+            inside &= times <= t1
+            if inside.any():
+                pieces.append(sol.sol(times[inside]))
+        t, x = t1, sol.y[:, -1].copy()
+        if sol.status == 1:
+            mode = [list(m) for m in mode]
+            for g, hit in zip(events_now, sol.t_events, strict=True):
+                if hit.size:
+                    events += 1
+                    s, (kind, value) = g.change
+                    if kind == "contact":
+                        impacts[s] += mode[s][0] == 0
+                        losses[s] += value == 0
+                        mode[s][0] = value
+                    else:
+                        mode[s][1] = value
+            mode = tuple(tuple(m) for m in mode)
+    return dict(
+        x=np.concatenate(pieces, axis=1),
+        impacts=impacts,
+        losses=losses,
+        force_peak=force_peak,
+        deflection_peak=deflection_peak,
+        events=events,
+    )
 
 
 def rk4(P, x0, dt, steps, every, motor_speed):
