@@ -375,10 +375,7 @@ def runout_at_start(train: DriveTrain, n: int) -> tuple[np.ndarray, np.ndarray]:
     ``w = sin(alpha_w) (e_p cos psi_p + e_w cos psi_w)`` and the transmission error
     ``v = cos(alpha_w) (e_w sin psi_w - e_p sin psi_p)`` at the ``runout_phase``
     (docs/model.md §2)."""
-    N = train.stages
-    e = np.broadcast_to(train.eccentricity, (n, 2 * N))
-    psi = np.broadcast_to(0.0 if train.runout_phase is None else train.runout_phase, (n, 2 * N))
-    alpha = np.broadcast_to(train.pressure_angle, (n, N))
+    e, psi, alpha = train.runout_geometry(n)
     along = e[:, 0::2] * np.cos(psi[:, 0::2]) + e[:, 1::2] * np.cos(psi[:, 1::2])
     across = e[:, 1::2] * np.sin(psi[:, 1::2]) - e[:, 0::2] * np.sin(psi[:, 0::2])
     return np.sin(alpha) * along, np.cos(alpha) * across
@@ -392,11 +389,8 @@ def mean_gaps(train: DriveTrain, gaps: np.ndarray, widen: np.ndarray) -> np.ndar
     mean = gaps - widen
     if train.backlash_model == "none":
         return mean
-    N = train.stages
-    e = np.broadcast_to(train.eccentricity, (gaps.shape[0], 2 * N))
-    least = mean - np.sin(np.broadcast_to(train.pressure_angle, mean.shape)) * (
-        e[:, 0::2] + e[:, 1::2]
-    )
+    e, _, alpha = train.runout_geometry(gaps.shape[0])
+    least = mean - np.sin(alpha) * (e[:, 0::2] + e[:, 1::2])
     if np.any(least < -JAM_ROUNDING):
         r, s = np.unravel_index(np.argmin(least), least.shape)
         raise ValueError(

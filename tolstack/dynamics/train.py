@@ -291,17 +291,23 @@ class DriveTrain:
             p[:, P.ct : P.ct + N] = np.broadcast_to(self.mesh_damping, (n, N))
         return p
 
+    def runout_geometry(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each gear's eccentricity [m] and its direction at t = 0 [rad], shape (n, 2N)
+        each (0 where None), and each stage's working pressure angle [rad], shape (n, N),
+        for ``n`` realizations: what the runout's terms are made of (docs/model.md §2)."""
+        N = self.stages
+        e = np.broadcast_to(0.0 if self.eccentricity is None else self.eccentricity, (n, 2 * N))
+        phase = 0.0 if self.runout_phase is None else self.runout_phase
+        return e, np.broadcast_to(phase, (n, 2 * N)), np.broadcast_to(self.pressure_angle, (n, N))
+
     def runout_rows(self, n: int, angles: np.ndarray) -> np.ndarray:
         """The kernel's runout blocks ``widen``, ``shift`` [m] and ``phase`` [rad] of
         ``n`` parameter rows, shape (n, 6N), for gears starting at ``angles`` [rad],
         shape (n, 2N): ``e sin(alpha_w)``, ``e cos(alpha_w)`` and the direction of each
         eccentricity at the gear's angle 0, so that at t = 0 it is ``runout_phase``."""
-        N = self.stages
-        e = np.broadcast_to(0.0 if self.eccentricity is None else self.eccentricity, (n, 2 * N))
-        alpha = np.repeat(np.broadcast_to(self.pressure_angle, (n, N)), 2, axis=1)
-        phase = 0.0 if self.runout_phase is None else self.runout_phase
-        start = np.broadcast_to(phase, (n, 2 * N)) - angles
-        return np.hstack([e * np.sin(alpha), e * np.cos(alpha), start])
+        e, psi, alpha = self.runout_geometry(n)
+        alpha = np.repeat(alpha, 2, axis=1)
+        return np.hstack([e * np.sin(alpha), e * np.cos(alpha), psi - angles])
 
     def _rows(self) -> np.ndarray:
         return self.parameters(self.realizations or 1)
