@@ -119,7 +119,6 @@ def differences(coarse, fine, units: dict, floors, tolerance: float) -> pd.DataF
             a, b, tol = pd.Series([a.mean()]), pd.Series([b.mean()]), COUNT_TOLERANCE
         allowed = (tol * b.abs()).clip(lower=floors[c])
         ratio = ((a - b).abs() / allowed).fillna(0.0)
-        ratio[a.isna() != b.isna()] = np.inf
         if (coarse[c].isna() != fine[c].isna()).any():
             ratio[:] = np.inf
         j = ratio.idxmax()
