@@ -27,13 +27,12 @@ import tolstack as ts  # before numba: it sets numba's vectoriser and CPU option
 
 # isort: on
 import dataclasses
-import importlib
 import math
 import time
 from pathlib import Path
 
 import numpy as np
-from kernel_ab import BeforeRunout, run_chunk, variant
+from kernel_ab import BeforeRunout, recorded_arguments, run_chunk, variant
 
 from tolstack.dynamics.kernel import ensemble
 from tolstack.dynamics.stepcheck import auto_step
@@ -45,19 +44,6 @@ ROOT = Path(__file__).resolve().parent.parent
 SMOOTHING = 1e-6  # rad/s, the smoothed law's default w_s before issue 29
 PAIRS = 11
 SHORT = {"pulse": 3.0, "startup": 5.0}  # s simulated of a study's experiments per call
-
-
-def arguments(train, experiment, gaps, dt, position=None) -> tuple:
-    """The kernel arguments :func:`tolstack.simulate` passes for these inputs (recorded by a
-    stand-in for the kernel, whose result ``simulate`` then labels and nobody reads)."""
-    kernel_run = importlib.import_module("tolstack.dynamics.kernel_run")
-    recorded = []
-    kernel_run.integrate = lambda *a: recorded.append(a)
-    try:
-        ts.simulate(train, experiment, gaps, gap_position=position, dt=dt, channels=())
-    finally:
-        kernel_run.integrate = ensemble.integrate
-    return recorded[0]
 
 
 def friction_drive():
@@ -78,8 +64,8 @@ def compare(label, yardstick, new, old_side, new_side, full_steps, pairs=PAIRS, 
     print the line of one drive's experiment; with ``check``, whether the kernel under the
     smoothed law gives the yardstick's traces, metrics and status bit for bit."""
     calls = {
-        "yardstick": (yardstick, arguments(*old_side)),
-        "step law": (new, arguments(*new_side)),
+        "yardstick": (yardstick, recorded_arguments(*old_side)),
+        "step law": (new, recorded_arguments(*new_side)),
     }
     for module, a in calls.values():
         run_chunk(module, a)  # compiled (or loaded) before the timing

@@ -82,8 +82,7 @@ class BeforeRunout:
 def kernel_arguments(experiment_name: str, duration: float) -> tuple:
     """The arguments :func:`tolstack.simulate` gives the kernel's ``integrate`` for one
     chunk of the default study's sampled realizations through ``experiment_name``,
-    ``duration`` s long, keeping the load angle (recorded by a stand-in for it; the
-    result ``simulate`` then labels is never read)."""
+    ``duration`` s long, keeping the load angle (:func:`recorded_arguments`)."""
     study = load_study(ROOT / "studies" / "tolerance.toml")
     samples = study.samples().iloc[len(study.cases) :][: ensemble.LANES]
     spec = study.experiment(experiment_name)
@@ -93,18 +92,25 @@ def kernel_arguments(experiment_name: str, duration: float) -> tuple:
         )
     else:
         experiment = ts.SpeedStartup(omega=0.10472, duration=duration, output_dt=5e-4)
+    return recorded_arguments(
+        study.train_for(samples),
+        experiment,
+        storage.half_gaps(samples),
+        DT,
+        study.gap_positions(spec, samples),
+        channels=("theta5",),
+    )
+
+
+def recorded_arguments(train, experiment, gaps, dt, position=None, channels=()) -> tuple:
+    """The kernel arguments :func:`tolstack.simulate` passes for these inputs (recorded by
+    a stand-in for the kernel's ``integrate``, whose result ``simulate`` then labels and
+    nobody reads)."""
     kernel_run = importlib.import_module("tolstack.dynamics.kernel_run")
     recorded = []
     kernel_run.integrate = lambda *arguments: recorded.append(arguments)
     try:
-        ts.simulate(
-            study.train_for(samples),
-            experiment,
-            storage.half_gaps(samples),
-            gap_position=study.gap_positions(spec, samples),
-            dt=DT,
-            channels=("theta5",),
-        )
+        ts.simulate(train, experiment, gaps, gap_position=position, dt=dt, channels=channels)
     finally:
         kernel_run.integrate = ensemble.integrate
     return recorded[0]
