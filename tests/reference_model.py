@@ -274,10 +274,7 @@ def stick_slip(P, x0, times, motor_torque, load_torque=lambda t: 0.0, max_step=1
             args=(mode,),
             max_step=max_step,  # so that no event hides inside one step
         )
-        inside = (times >= t) & (times <= sol.t[-1]) if not pieces else (times > t)
-        inside &= times <= sol.t[-1]
-        if inside.any():
-            pieces.append(sol.sol(times[inside]))
+        pieces += _at_times(sol, times, t, sol.t[-1], first=not pieces)
         t, x = sol.t[-1], sol.y[:, -1].copy()
         if sol.status == 1:
             events += 1
@@ -287,6 +284,13 @@ def stick_slip(P, x0, times, motor_torque, load_torque=lambda t: 0.0, max_step=1
                     x[dof + i] = 0.0
                     mode[k] = moving(t, x, i, mode[k] == 0)
     return np.concatenate(pieces, axis=1), events
+
+
+def _at_times(sol, times, t0, t1, first):
+    """A piece's dense output ``sol`` at the output ``times`` [s] within (t0, t1], from
+    t0 itself for the ``first`` piece: a list of the one array, or empty."""
+    inside = ((times >= t0) if first else (times > t0)) & (times <= t1)
+    return [sol.sol(times[inside])] if inside.any() else []
 
 
 def affine(P, mode, motor_speed=0.0, torque_driven=False):
@@ -428,10 +432,7 @@ def located(
         if t1 > t:  # else an event at the piece's start
             force_peak = np.maximum(force_peak, peak(force, sol, t, t1))
             deflection_peak = np.maximum(deflection_peak, peak(lambda X: D @ X, sol, t, t1))
-            inside = (times >= t) if not pieces else (times > t)
-            inside &= times <= t1
-            if inside.any():
-                pieces.append(sol.sol(times[inside]))
+            pieces += _at_times(sol, times, t, t1, first=not pieces)
         t, x = t1, sol.y[:, -1].copy()
         if sol.status == 1:
             mode = [list(m) for m in mode]
