@@ -113,15 +113,16 @@ def solve_ivp_rate(dt):
     return round(exp.duration / dt) / elapsed, sol.nfev
 
 
-def _kernel_switches(load, dt, steps, every, runout=((),)) -> tuple:
+def _kernel_switches(load, dt, steps, every, later=((), ())) -> tuple:
     """The kernel's arguments between ``params`` and ``out`` for the C version's problem:
-    the reference drive's switches (rectangular mesh, dead zone, fixed motor, no runout;
-    ``runout=()`` for the two-stage kernel, which has no such switch), the load steps,
+    the reference drive's switches (rectangular mesh, dead zone, fixed motor; ``later``
+    no runout and the events not located, ``()`` for the two-stage kernel, which has no
+    such switches), the load steps,
     the step and the load angle as the one channel kept, as the C version does."""
     from tolstack.dynamics.kernel import layout
 
     switches = (layout.MESH_RECTANGULAR, 1, layout.BACKLASH_DEAD_ZONE, layout.MOTOR_FIXED)
-    switches += runout
+    switches += later
     excitation = (0.0, np.zeros((0, 4)), 0.0, load)
     return (*switches, *excitation, dt, steps, every, np.array([layout.channels(2).angle + 5]))
 

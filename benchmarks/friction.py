@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from kernel_ab import BeforeRunout, recorded_arguments, run_chunk, variant
+from kernel_ab import ECCENTRIC, LOCATED, Yardstick, recorded_arguments, run_chunk, variant
 
 from tolstack.dynamics.kernel import ensemble
 from tolstack.dynamics.stepcheck import auto_step
@@ -140,7 +140,9 @@ def study_rows(path: Path, yardstick):
 
 def main():
     start = time.perf_counter()
-    yardstick = BeforeRunout(variant(Path(__file__).resolve().parent / "smoothed_friction"))
+    yardstick = Yardstick(
+        variant(Path(__file__).resolve().parent / "smoothed_friction"), (ECCENTRIC, LOCATED)
+    )
     train, experiment, gaps = friction_drive()
     smoothed = train.replace(friction_smoothing_speed=SMOOTHING)
     free = "free"

@@ -64,19 +64,20 @@ def variant(copies: Path):
     return sys.modules["tolstack.dynamics.kernel.b_ensemble"]
 
 
-SWITCH = 7  # position of the ``eccentric`` switch among ``integrate``'s arguments
+ECCENTRIC, LOCATED = 7, 8  # positions of those switches among ``integrate``'s arguments
 
 
-class BeforeRunout:
-    """A kernel from before runout's terms (a yardstick) called with today's arguments:
-    without the ``eccentric`` switch it has no place for."""
+class Yardstick:
+    """A kernel from before some of today's switches (a yardstick) called with today's
+    arguments: without those at the positions ``drop`` of ``integrate``'s arguments,
+    which it has no place for (before runout: ``(ECCENTRIC, LOCATED)``)."""
 
-    def __init__(self, module):
-        self.module = module
+    def __init__(self, module, drop):
+        self.module, self.drop = module, drop
 
     def _chunk(self, stages, x0, params, lo, *rest):
-        switch = SWITCH - 3  # among the arguments after ``lo``
-        self.module._chunk(stages, x0, params, lo, *rest[:switch], *rest[switch + 1 :])
+        kept = [a for i, a in enumerate(rest, start=3) if i not in self.drop]
+        self.module._chunk(stages, x0, params, lo, *kept)
 
 
 def kernel_arguments(experiment_name: str, duration: float) -> tuple:

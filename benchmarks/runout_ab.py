@@ -21,7 +21,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from kernel_ab import ROOT, SWITCH, BeforeRunout, kernel_arguments, run_chunk, variant
+from kernel_ab import ECCENTRIC, LOCATED, ROOT, Yardstick, kernel_arguments, run_chunk, variant
 
 from tolstack.dynamics.kernel import ensemble
 from tolstack.dynamics.kernel import layout as L
@@ -66,7 +66,7 @@ def eccentric(arguments):
     params[:, P.phase : P.phase + gears] = phases
     # the kernel's half-gaps are the cycle's means: widened by the swing, none jams
     params[:, P.b : P.b + len(stages)] += 2.0 * ECCENTRICITY * np.sin(alpha)
-    return (*arguments[:2], params, *arguments[3:SWITCH], (1,), *arguments[SWITCH + 1 :])
+    return (*arguments[:2], params, *arguments[3:ECCENTRIC], (1,), *arguments[ECCENTRIC + 1 :])
 
 
 def main():
@@ -76,9 +76,9 @@ def main():
     parser.add_argument("--pairs", type=int, default=15)
     args = parser.parse_args()
     arguments = smoothed(kernel_arguments(args.experiment, args.duration))
-    assert arguments[SWITCH] == (), "the default study has no runout"
+    assert arguments[ECCENTRIC] == (), "the default study has no runout"
     sides = {
-        "A": (BeforeRunout(before_kernel()), arguments),
+        "A": (Yardstick(before_kernel(), (ECCENTRIC, LOCATED)), arguments),
         "B": (ensemble, arguments),
         "C": (ensemble, eccentric(arguments)),
     }

@@ -187,6 +187,7 @@ def random_states(stages, mesh, backlash, motor, eccentric, smoothing, seed):
             backlash,
             motor,
             (1,) if eccentric else (),
+            (),  # the GPU kernel does not locate the events
             0.01,
             steps,
             0.02,

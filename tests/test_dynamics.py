@@ -355,6 +355,7 @@ def _raw(train, exp, dt):
         L.BACKLASH_NONE,
         L.MOTOR_FIXED,
         (),
+        (),
         0.0,
         np.zeros((0, 4)),
         0.0,

@@ -66,6 +66,18 @@ def check_backend(name: str, backend) -> str:
     return backend
 
 
+def check_events(name: str, located, backend: str) -> bool:
+    """``located`` (whether to locate the mesh events, :func:`run`) once it is a bool
+    that ``backend`` can run; ``name`` is the field the messages name."""
+    check.instance(name, located, bool)
+    if located and backend == "cuda":
+        raise ValueError(
+            f"`{name}` = True: the CUDA backend does not locate the mesh events; run it on "
+            'the CPU (backend "cpu").'
+        )
+    return located
+
+
 def output_bytes(realizations: int, channels: int, points: int, stages: int) -> int:
     """Bytes of a :func:`simulate` result on a train of ``stages`` stages: float64
     traces and their time coordinate plus the per-realization metrics, status and
@@ -130,7 +142,6 @@ class KernelRun:
         self.out = np.empty((n, len(self.channels), self.n_steps // self.every + 1))
         self.metrics = np.empty((n, L.metrics(self.stages).size))
         self.status = np.empty(n, dtype=np.int8)
-        mesh, harmonics, backlash, motor, eccentric = self.switches
         known = trace_channels(self.stages)
         codes = np.array([known[c][0] for c in self.channels], np.int64)
         kernel = integrate
@@ -147,11 +158,7 @@ class KernelRun:
                 tuple(range(self.stages)),
                 self.x0[part],
                 self.params[part],
-                mesh,
-                harmonics,
-                backlash,
-                motor,
-                eccentric,
+                *self.switches,
                 *self.excitation,
                 self.dt,
                 self.n_steps,
@@ -316,13 +323,15 @@ def run(
     progress: bool,
     allow_large: bool = False,
     backend: str = "cpu",
+    locate_events: bool = False,
 ) -> xr.Dataset:
     """The run of :func:`tolstack.dynamics.simulate.simulate` once its arguments are
     checked: ``gaps`` [m] and ``position`` of shape (n, N) (:func:`checked_gaps`,
     :func:`gap_position_array`), the step ``dt`` [s] (None: the train's
     ``stable_dt``; :func:`step_for`), the channels ``names``, whether to show a bar,
-    whether to run one beyond :func:`guard_run`'s limits and the ``backend``
-    (:func:`check_backend`)."""
+    whether to run one beyond :func:`guard_run`'s limits, the ``backend``
+    (:func:`check_backend`) and whether the kernel locates the mesh events inside the
+    step (``located`` of :func:`tolstack.dynamics.kernel.ensemble.integrate`)."""
     n, stages = gaps.shape
     step = step_for(train, experiment, dt)
     guard_run(n, names, experiment, stages, dt, step, allow_large)
@@ -345,6 +354,7 @@ def run(
             BACKLASH_MODELS[train.backlash_model],
             MOTOR_CODES[experiment.motor],
             (1,) if train.eccentric else (),
+            (1,) if locate_events else (),
         ),
         excitation=(
             experiment.motor_torque_constant,
@@ -401,32 +411,33 @@ def mean_gaps(train: DriveTrain, gaps: np.ndarray, widen: np.ndarray) -> np.ndar
     return mean
 
 
-def prepare(stages: int) -> bool:
-    """Load the kernel for trains of ``stages`` stages from numba's cache, or compile it
-    there (a minute or so, once per version of the kernel's sources); return whether it
-    compiled. A call on no realizations, so nothing is computed."""
+def prepare(stages: int, located: bool = False) -> bool:
+    """Load the kernel for trains of ``stages`` stages, its events ``located`` or not
+    (:func:`run`), from numba's cache, or compile it there (a minute or so, once per
+    version of the kernel's sources); return whether it compiled. A call on no
+    realizations, so nothing is computed."""
     before = sum(integrate.stats.cache_misses.values())
-    integrate(*_no_realizations(stages))
+    integrate(*_no_realizations(stages, located))
     return sum(integrate.stats.cache_misses.values()) > before
 
 
-def is_cached(stages: int) -> bool | None:
-    """Whether numba's cache holds the kernel for ``stages`` stages on this CPU, so that
-    :func:`prepare` loads it instead of compiling; None where numba's cache cannot be
-    asked (its index is numba's own, read through its private API)."""
-    if stages in {s[0].count for s in integrate.signatures}:
+def is_cached(stages: int, located: bool = False) -> bool | None:
+    """Whether numba's cache holds the kernel of :func:`prepare` on this CPU, so that
+    it loads it instead of compiling; None where numba's cache cannot be asked (its
+    index is numba's own, read through its private API)."""
+    sig = tuple(numba.typeof(a) for a in _no_realizations(stages, located))
+    if sig in integrate.signatures:
         return True
     try:
-        sig = tuple(numba.typeof(a) for a in _no_realizations(stages))
         key = integrate._cache._index_key(sig, integrate.targetctx.codegen())
         return key in integrate._cache._cache_file._load_index()
     except Exception:  # noqa: BLE001 - numba's internals moved: the answer is unknown
         return None
 
 
-def _no_realizations(stages: int) -> tuple:
-    """The kernel's arguments for a call on no realizations of ``stages`` stages, of the
-    types :func:`run` gives it."""
+def _no_realizations(stages: int, located: bool) -> tuple:
+    """The kernel's arguments for a call on no realizations of ``stages`` stages, its
+    events ``located`` or not, of the types :func:`run` gives it."""
     return (
         tuple(range(stages)),
         np.zeros((0, L.state_size(stages))),
@@ -436,6 +447,7 @@ def _no_realizations(stages: int) -> tuple:
         L.BACKLASH_DEAD_ZONE,
         L.MOTOR_FIXED,
         (),
+        (1,) if located else (),
         0.0,
         np.zeros((0, 4)),
         0.0,

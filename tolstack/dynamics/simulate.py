@@ -16,7 +16,13 @@ import xarray as xr
 from tolstack import validation as check
 from tolstack.dynamics.channels import trace_channels
 from tolstack.dynamics.experiment import Experiment
-from tolstack.dynamics.kernel_run import check_backend, checked_gaps, gap_position_array, run
+from tolstack.dynamics.kernel_run import (
+    check_backend,
+    check_events,
+    checked_gaps,
+    gap_position_array,
+    run,
+)
 from tolstack.dynamics.stepcheck import auto_step, failure
 from tolstack.dynamics.train import DriveTrain
 from tolstack.progress import interactive
@@ -32,6 +38,7 @@ def simulate(
     progress: bool | None = None,
     allow_large: bool = False,
     backend: str = "cpu",
+    locate_events: bool = False,
 ) -> xr.Dataset:
     """Simulate ``experiment`` on ``train`` for every row of ``half_gaps``.
 
@@ -78,6 +85,13 @@ def simulate(
         agree with the CPU's to round-off. Refused, saying why, where numba-cuda or a
         GPU is missing (numba's simulator, ``NUMBA_ENABLE_CUDASIM=1``, stands in for
         one). The step check of ``dt="auto"`` runs on the CPU either way.
+    locate_events : bool
+        Locate each mesh event (a flank closing or opening, the rectangular stiffness
+        switching) inside the RK4 step and finish that realization's step in pieces
+        split there (docs/model.md §2, "Events"), so that the traces, impact counts and
+        peak forces converge at RK4's order; default False, each RK stage in the force
+        law its state is in (first order across a switch). A located step costs about
+        2-4x a plain one on a rattling drive (docs/performance.md); on the CPU only.
 
     An output estimated above :data:`WARN_BYTES` (1 GB) is warned about before the run
     (:func:`output_bytes`); keep fewer ``channels`` or a longer ``output_dt``. Half-gaps
@@ -95,6 +109,7 @@ def simulate(
     """
     check.instance("allow_large", allow_large, bool)
     check_backend("backend", backend)
+    check_events("locate_events", locate_events, backend)
     gaps = checked_gaps(train, experiment, half_gaps)
     n, stages = gaps.shape
     position = gap_position_array(gap_position, train.backlash_model, n, stages)
@@ -113,7 +128,7 @@ def simulate(
     if isinstance(dt, str):
         if dt != "auto":
             raise ValueError(f"`dt` = {dt!r}: must be a step in seconds or 'auto'.")
-        step_check = auto_step(train, experiment, gaps, gap_position)
+        step_check = auto_step(train, experiment, gaps, gap_position, located=locate_events)
         dt = step_check.dt
         if not step_check.passed:
             warnings.warn(failure(type(experiment).__name__, step_check.as_dict()), stacklevel=2)
@@ -127,6 +142,7 @@ def simulate(
         interactive() if progress is None else bool(progress),
         allow_large,
         backend,
+        locate_events,
     )
     if step_check is not None:
         ds.attrs["step_check"] = json.dumps(step_check.as_dict())

@@ -83,6 +83,7 @@ class StepCheck:
     dt: float  # the chosen step [s]
     passed: bool  # False: no candidate agreed, ``dt`` is the smallest one run
     tolerance: float
+    located: bool  # whether the runs located the mesh events inside the step
     limit: float  # exact RK4 stability limit [s]
     realizations: list  # the checked realizations (positions in the inputs)
     gate: list  # the measures held to the tolerance
@@ -196,23 +197,25 @@ def auto_step(
     gap_position=None,
     tolerance: float = TOLERANCE,
     gate=None,
+    located: bool = False,
 ) -> StepCheck:
     """Choose the step of ``experiment`` for the realizations ``half_gaps`` (and the
     train's rows) as the module docstring says, holding the measures ``gate`` (None:
-    :func:`default_gate`); :func:`auto_steps` for one experiment."""
-    return auto_steps([(train, experiment, half_gaps, gap_position, gate)], tolerance)[0]
+    :func:`default_gate`), the runs' mesh events ``located`` inside the step or not
+    (:func:`tolstack.dynamics.kernel_run.run`); :func:`auto_steps` for one experiment."""
+    return auto_steps([(train, experiment, half_gaps, gap_position, gate)], tolerance, located)[0]
 
 
-def auto_steps(cases, tolerance: float = TOLERANCE) -> list:
+def auto_steps(cases, tolerance: float = TOLERANCE, located: bool = False) -> list:
     """:func:`auto_step` of several experiments, one :class:`StepCheck` each; ``cases``
-    are ``(train, experiment, half_gaps, gap_position[, gate])``. Each check's
-    ``seconds`` is the wall time from the start until its last run finished (the runs of
-    all the experiments share the threads)."""
+    are ``(train, experiment, half_gaps, gap_position[, gate])``, every run ``located``
+    or not. Each check's ``seconds`` is the wall time from the start until its last run
+    finished (the runs of all the experiments share the threads)."""
     tolerance = check.between("tolerance", tolerance, 0.0, 1.0)
     for train, experiment, half_gaps, *_ in cases:
         checked_gaps(train, experiment, half_gaps)
     started = time.perf_counter()
-    checks = [_Check(*case, tolerance=tolerance) for case in cases]
+    checks = [_Check(*case, tolerance=tolerance, located=located) for case in cases]
     seconds = [0.0] * len(checks)
     with ThreadPoolExecutor(max_workers=_workers()) as pool:
         while not all(c.done for c in checks):
@@ -246,9 +249,11 @@ class _Check:
     """One experiment's check: its picked realizations, the runs done (by the number of
     steps per output interval) and the candidates evaluated."""
 
-    def __init__(self, train, experiment, half_gaps, gap_position, gate=None, *, tolerance):
+    def __init__(
+        self, train, experiment, half_gaps, gap_position, gate=None, *, tolerance, located
+    ):
         gaps = np.asarray(half_gaps, dtype=float)
-        self.experiment, self.tolerance, self.stages = experiment, tolerance, train.stages
+        self.experiment, self.tolerance, self.located = experiment, tolerance, located
         self.limit = train.stability_limit(experiment.motor_boundary)
         motor = experiment.motor_boundary
         self.picks = spanning_realizations(gaps, row_limits(train, motor, len(gaps)))
@@ -277,7 +282,7 @@ class _Check:
         return self.experiment.duration / self.experiment.output_dt * k
 
     def job(self, k: int) -> tuple:
-        return (*self.inputs, self.experiment.output_dt / k, list(self.units))
+        return (*self.inputs, self.experiment.output_dt / k, list(self.units), self.located)
 
     def evaluate(self) -> None:
         """Compare the current candidate with its half; move on or finish."""
@@ -317,6 +322,7 @@ class _Check:
             dt=self.experiment.output_dt / self.k,
             passed=self.passed,
             tolerance=self.tolerance,
+            located=self.located,
             limit=self.limit,
             realizations=self.picks.tolist(),
             gate=self.gate,
@@ -331,15 +337,15 @@ class _Check:
         )
 
 
-def _measure(train, experiment, gaps, position, dt, columns):
-    """One run of a check: its measures (one row a picked realization) and whether every
-    realization ran ok."""
+def _measure(train, experiment, gaps, position, dt, columns, located):
+    """One run of a check, its events ``located`` or not: its measures (one row a picked
+    realization) and whether every realization ran ok."""
     channel = experiment.response_channel(train.stages)
     channels = [] if channel is None else [channel]
     gaps = checked_gaps(train, experiment, gaps)
     n, stages = gaps.shape
     position = gap_position_array(position, train.backlash_model, n, stages)
-    ds = run(train, experiment, gaps, position, dt, channels, progress=False)
+    ds = run(train, experiment, gaps, position, dt, channels, progress=False, locate_events=located)
     ok = bool((ds.status.values == 0).all())
     return measures(experiment, ds)[columns].reset_index(drop=True), ok
 
@@ -386,8 +392,9 @@ def describe(name: str, check: dict) -> str:
         else f" The measures not held ({', '.join(check['diagnostics'])}) changed by up to "
         f"{changed:.1%} between the step and its half: read them as depending on the step."
     )
+    events = ", the mesh events located inside it" if check.get("located") else ""
     return (
-        f"{plain} {reason} Step of {name}: {check['dt'] * 1e6:.4g} µs "
+        f"{plain} {reason} Step of {name}: {check['dt'] * 1e6:.4g} µs{events} "
         f"({check['dt'] / check['limit']:.2f} x the exact RK4 limit "
         f"{check['limit'] * 1e6:.4g} µs), checked before the run in "
         f"{check['seconds']:.0f} s on realizations "

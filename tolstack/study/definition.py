@@ -80,6 +80,7 @@ class Study:
     step: float | str | None = None  # RK4 step [s]; None: stable_dt; "auto": stepcheck
     step_tolerance: float = 1e-3  # "auto": relative agreement with half the step
     backend: str = "cpu"  # where the ensemble runs: "cpu" or "cuda" (not in the digest)
+    locate_events: bool = False  # the mesh events located inside the RK4 step (simulate)
     traces: tuple = ()
     trace_realizations: int = 0
     analyses: dict = field(default_factory=dict)

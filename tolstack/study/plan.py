@@ -56,7 +56,7 @@ def probe_rate(study: Study) -> tuple[float, int, bool, float]:
     besides its steps cancels), after the kernel is loaded (or compiled, ``compiled``,
     in ``compile_seconds``)."""
     started = time.perf_counter()
-    compiled = prepare(study.stages)
+    compiled = prepare(study.stages, study.locate_events)
     compile_seconds = time.perf_counter() - started
     spec = study.experiments[0]
     samples = study.samples()
@@ -70,15 +70,18 @@ def probe_rate(study: Study) -> tuple[float, int, bool, float]:
     train = study.train_for(picks)
     gaps = half_gaps(picks)
     position = study.gap_positions(spec, picks)
-    _timed(train, _shortened(experiment, 1), gaps, position, dt)  # warm-up, not timed
-    one = _timed(train, _shortened(experiment, 1), gaps, position, dt)
-    many = _timed(train, _shortened(experiment, points), gaps, position, dt)
+    located = study.locate_events
+    _timed(train, _shortened(experiment, 1), gaps, position, dt, located)  # warm-up, not timed
+    one = _timed(train, _shortened(experiment, 1), gaps, position, dt, located)
+    many = _timed(train, _shortened(experiment, points), gaps, position, dt, located)
     return n * (points - 1) * every / max(many - one, 1e-9), n, compiled, compile_seconds
 
 
-def _timed(train, experiment, gaps, position, dt) -> float:
+def _timed(train, experiment, gaps, position, dt, located) -> float:
     started = time.perf_counter()
-    simulate(train, experiment, gaps, position, dt=dt, channels=(), progress=False)
+    simulate(
+        train, experiment, gaps, position, dt=dt, channels=(), progress=False, locate_events=located
+    )
     return time.perf_counter() - started
 
 

@@ -79,7 +79,7 @@ def step_sizes(study: Study, samples: pd.DataFrame, checks: dict | None = None) 
         (train, s.experiment, gaps, study.gap_positions(s, samples), spec_gate(study, s.name))
         for s in study.experiments
     ]
-    found = auto_steps(cases, study.step_tolerance)
+    found = auto_steps(cases, study.step_tolerance, study.locate_events)
     if checks is not None:
         checks.update({s.name: c.as_dict() for s, c in zip(study.experiments, found, strict=True)})
     return {s.name: c.dt for s, c in zip(study.experiments, found, strict=True)}
@@ -151,6 +151,7 @@ def _simulate_chunk(study: Study, samples: pd.DataFrame, name: str, dt: float):
         channels=sorted(channels),
         progress=False,
         backend=study.backend,
+        locate_events=study.locate_events,
     )
     ds = ds.assign_coords(realization=index)
     metrics = ds.drop_dims("time").to_dataframe()
@@ -344,12 +345,12 @@ def _run(study, out, manifest, client, scheduler, progress, steps=None) -> dict:
 def _prepare_dynamics(study: Study) -> None:
     """Load the kernel for the study's stage count, saying so where it compiles: a
     minute or so on a machine's first run, which would otherwise pass in silence."""
-    if is_cached(study.stages):
-        prepare(study.stages)
+    if is_cached(study.stages, study.locate_events):
+        prepare(study.stages, study.locate_events)
         return
     say(f"{study.name}: compiling the dynamics for {study.stages} stages (once; cached afterwards)")
     started = time.perf_counter()
-    prepare(study.stages)
+    prepare(study.stages, study.locate_events)
     say(f"{study.name}: compiled in {time.perf_counter() - started:.0f} s")
 
 

@@ -376,6 +376,7 @@ def integrate(
     backlash_model,
     motor_mode,
     eccentric,
+    located,
     motor_const,
     motor_steps,
     load_const,
@@ -390,7 +391,11 @@ def integrate(
 ):
     """:func:`tolstack.dynamics.kernel.ensemble.integrate` on the GPU: the same
     arguments (``stages`` the tuple ``tuple(range(n))``), ``out``, ``metrics`` and
-    ``status`` written in place."""
+    ``status`` written in place; ``located`` must be ``()``: the GPU kernel takes each
+    RK stage's force law at its state and does not locate the mesh events
+    (:func:`tolstack.dynamics.simulate.simulate` refuses it before any work)."""
+    if len(located):
+        raise ValueError("the CUDA kernel does not locate the mesh events inside the step.")
     n, ns = x0.shape[0], len(stages)
     if n == 0:
         return

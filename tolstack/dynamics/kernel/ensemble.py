@@ -1,8 +1,10 @@
 """Fixed-step RK4 of the (4n + 2)-DOF n-stage train over an ensemble of realizations.
 
-The right-hand side is :func:`.equations.rhs`; each mesh's force law is held in a mode
-for a whole step, and where a lane leaves its mode inside a step, that step is done
-again in pieces split at the located event (:mod:`.events`, :func:`_pieces`).
+The right-hand side is :func:`.equations.rhs`. With the events located (``located``
+of :func:`integrate`), each mesh's force law is held in a mode for a whole step, and
+where a lane leaves its mode inside a step, that step is done again in pieces split at
+the located event (:mod:`.events`, :func:`_pieces`); without, each RK stage takes the
+law its own state is in, and a switch inside a step costs RK4 its order.
 
 The stage count is part of the kernel's type: every function takes ``stages``, a tuple
 of ``n`` ints whose length numba knows at compile time, so that each ``n`` compiles
@@ -115,11 +117,11 @@ def _stage_at(W, X, j, h, weight, first):
 
 
 @njit(inline="always", **OPTIONS)
-def _advance(stages, W, dt):
+def _advance(stages, W, dt, keep):
     """``state += h/6 (slope_sum + b_4 k_4)`` with the step ``h`` of :func:`_stage`,
     components below ``L.TINY`` flushed to zero, and ``stage_input = state`` for the
-    next step; a main step (``dt`` > 0) keeps the state it starts from in rows
-    ``start``, for a step done again in pieces (:func:`_pieces`).
+    next step; a main step (``dt`` > 0) that may be done again in pieces (``keep``,
+    :func:`_pieces`) keeps the state it starts from in rows ``start``.
 
     Such components are physically zero. A decaying one (a gear in the gap coming to
     rest) would otherwise sink into subnormal numbers, on which x86 arithmetic is a
@@ -130,9 +132,13 @@ def _advance(stages, W, dt):
     flush-to-zero mode; docs/performance.md). NaN is kept (``abs(NaN) < TINY`` is
     false) for the output step's check."""
     X = _rows(len(stages))
-    if dt > 0.0:
+    if dt > 0.0 and keep:
         for j in range(X.state_size * LANES):
             W[X.start * LANES + j] = W[X.state * LANES + j]
+            _advance_at(W, X, j, dt / 6.0)
+        return
+    if dt > 0.0:
+        for j in range(X.state_size * LANES):
             _advance_at(W, X, j, dt / 6.0)
         return
     for i in range(X.state_size):
@@ -208,6 +214,7 @@ def _piece(
             backlash_model,
             motor_mode,
             eccentric,
+            (1,),  # a piece is in its lane's mode
             coulomb,
             smoothed,
             inverse_step,
@@ -219,7 +226,7 @@ def _piece(
         if s < 3:
             _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0, 0.0)
         elif s == 3:
-            _advance(stages, W, 0.0)
+            _advance(stages, W, 0.0, False)
     return edges(stages, W, eccentric, dead_zone, rectangular)
 
 
@@ -359,6 +366,7 @@ def _chunk(
     backlash_model,
     motor_mode,
     eccentric,
+    located,
     motor_const,
     motor_steps,
     load_const,
@@ -392,7 +400,8 @@ def _chunk(
         W[X.stage_input * LANES + j] = W[X.state * LANES + j]
     for ln in range(LANES):
         W[_at(X.step, ln)] = dt
-    if dead_zone or rectangular:
+    events = len(located) > 0 and (dead_zone or rectangular)
+    if events:
         if len(eccentric):
             _runout(stages, W)
         edges(stages, W, eccentric, dead_zone, rectangular)
@@ -416,12 +425,13 @@ def _chunk(
                 backlash_model,
                 motor_mode,
                 eccentric,
+                located,
                 coulomb,
                 smoothed,
                 1.0 / dt,
             )
             if s == 0:
-                if dead_zone or rectangular:
+                if events:
                     near, peaky = edges(stages, W, eccentric, dead_zone, rectangular)
                     found = detect(stages, W, near and i > 0, dead_zone, rectangular)
                     if peaky and i > 0:
@@ -444,7 +454,7 @@ def _chunk(
                             motor_const,
                             motor_steps,
                         )
-                accumulate(stages, W)
+                accumulate(stages, W, i, not events)
                 if i % every == 0:
                     output(stages, W, failed, channels, out, lo, width, i // every)
                 if i == n_steps:
@@ -452,7 +462,7 @@ def _chunk(
             if s < 3:
                 _stage(stages, W, RK4_C[s + 1], RK4_B[s], s == 0, dt)
             else:
-                _advance(stages, W, dt)
+                _advance(stages, W, dt, events)
     for ln in range(width):
         status[lo + ln] = failed[ln]
         if failed[ln]:
@@ -475,6 +485,7 @@ def integrate(
     backlash_model,
     motor_mode,
     eccentric,
+    located,
     motor_const,
     motor_steps,
     load_const,
@@ -505,6 +516,11 @@ def integrate(
         ``phase``) enters, ``()`` where it does not: its length is part of the type, so
         that a train without runout runs a kernel compiled without its terms, exactly
         the operations of one before them.
+    located : tuple
+        ``(1,)`` where the mesh events (a dead zone's edges, the rectangular stiffness's
+        switches) are located inside the step and the step is done again in pieces split
+        at them (docs/model.md §2, "Events"), ``()`` where each RK stage takes the force
+        law its state is in: a kernel of its own, by the same rule as ``eccentric``.
     motor_const, load_const : float  [N m]
     motor_steps, load_steps : ndarray, shape (k, 4)
         Adams STEP terms ``(x0, h0, x1, h1)`` of the motor and load torques.
@@ -533,6 +549,7 @@ def integrate(
             backlash_model,
             motor_mode,
             eccentric,
+            located,
             motor_const,
             motor_steps,
             load_const,

@@ -28,7 +28,15 @@ from numba import njit
 from tolstack.dynamics.kernel import layout as L
 from tolstack.dynamics.kernel.events import deflection
 from tolstack.dynamics.kernel.friction import coulomb_in_step, saturated, tanh
-from tolstack.dynamics.kernel.mesh import flank_force, linear_force, mean_stiffness, runout_terms
+from tolstack.dynamics.kernel.mesh import (
+    dead_zone_force,
+    flank_force,
+    linear_force,
+    mean_stiffness,
+    moving_dead_zone_force,
+    rectangular_stiffness,
+    runout_terms,
+)
 from tolstack.dynamics.kernel.workspace import (
     LANES,
     OPTIONS,
@@ -73,15 +81,17 @@ def rhs(
     backlash_model,
     motor_mode,
     eccentric,
+    located,
     coulomb,
     smoothed,
     inverse_step,
 ):
     """Write ``dX/dt`` at the stage input (rows ``stage_input``) into rows ``slope`` and
-    the mesh state (deflection, force, contact of each stage) into rows ``aux``, each
-    mesh's law in its mode (rows ``mode``, :mod:`.events`) and the load and motor
-    torques [N m] those of rows ``excite``; ``eccentric`` whether the gears' runout
-    enters (:func:`.ensemble.integrate`), ``coulomb`` whether any lane has Coulomb
+    the mesh state (deflection, force, contact of each stage) into rows ``aux``, the load
+    and motor torques [N m] those of rows ``excite``; ``eccentric`` whether the gears'
+    runout enters and ``located`` whether the events are (:func:`.ensemble.integrate`):
+    then each mesh's law is the one of its mode (rows ``mode``, :mod:`.events`), else the
+    one the stage input is in; ``coulomb`` whether any lane has Coulomb
     friction on each rotation, ``smoothed`` whether it is the ``tanh`` law (else the
     law of the step), ``inverse_step`` ``1 / h`` [1/s] of the step ``h``."""
     ns = len(stages)
@@ -107,12 +117,16 @@ def rhs(
             rate = deflection(stages, W, v, s, ln)
             if rectangular:
                 k_s, k_d = W[_at(X.p + P.ks + s, ln)], W[_at(X.p + P.kd + s, ln)]
-                k = k_d if W[_at(X.mode + 2 * ns + s, ln)] != 0.0 else k_s
+                if len(located):
+                    k = k_d if W[_at(X.mode + 2 * ns + s, ln)] != 0.0 else k_s
+                else:
+                    phase = W[_at(X.p + P.zp + s, ln)] * W[_at(X.stage_input + 2 * s + 1, ln)]
+                    k = rectangular_stiffness(phase, k_s, k_d, W[_at(X.p + P.share + s, ln)])
             else:
                 k = W[_at(X.stiff + s, ln)]
             c = W[_at(X.p + P.ct + s, ln)]
             if dead_zone:
-                f, contact = _dead_zone(stages, W, s, ln, delta, rate, k, c, eccentric)
+                f, contact = _dead_zone(stages, W, s, ln, delta, rate, k, c, eccentric, located)
             elif len(eccentric):
                 r = X.runout + 4 * s
                 f, contact = linear_force(
@@ -201,11 +215,12 @@ def _runout(stages, W):
 
 
 @njit(inline="always", **OPTIONS)
-def _dead_zone(stages, W, s, ln, delta, rate, k, c, eccentric):
-    """Stage ``s``'s dead-zone mesh force and contact in lane ``ln`` in its mode
-    (:func:`flank_force`): with the gears' runout, the deflection ``delta`` [m] and its
-    ``rate`` [m/s] shifted by the transmission error ``v`` and the half-gap widened by
-    ``w`` (docs/model.md §2)."""
+def _dead_zone(stages, W, s, ln, delta, rate, k, c, eccentric, located):
+    """Stage ``s``'s dead-zone mesh force and contact in lane ``ln``, in its mode
+    (:func:`flank_force`) where ``located``, else in the one ``delta`` is in
+    (:func:`dead_zone_force`): with the gears' runout, the deflection ``delta`` [m] and
+    its ``rate`` [m/s] shifted by the transmission error ``v`` and the half-gap widened
+    by ``w`` (docs/model.md §2)."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     drive, back = W[_at(X.mode + s, ln)], W[_at(X.mode + ns + s, ln)]
@@ -213,8 +228,12 @@ def _dead_zone(stages, W, s, ln, delta, rate, k, c, eccentric):
     if len(eccentric):
         r = X.runout + 4 * s
         w, dw, v, dv = W[_at(r, ln)], W[_at(r + 1, ln)], W[_at(r + 2, ln)], W[_at(r + 3, ln)]
-        return flank_force(delta + v, rate + dv, k, c, gap + w, dw, drive, back)
-    return flank_force(delta, rate, k, c, gap, 0.0, drive, back)
+        if len(located):
+            return flank_force(delta + v, rate + dv, k, c, gap + w, dw, drive, back)
+        return moving_dead_zone_force(delta + v, rate + dv, k, c, gap + w, dw)
+    if len(located):
+        return flank_force(delta, rate, k, c, gap, 0.0, drive, back)
+    return dead_zone_force(delta, rate, k, c, gap)
 
 
 @njit(inline="always", **OPTIONS)

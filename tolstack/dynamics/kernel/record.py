@@ -75,16 +75,28 @@ def refine(stages, W, kind, standing):
 
 
 @njit(inline="always", **OPTIONS)
-def accumulate(stages, W):
-    """The running metrics with the mesh state of a step's start (rows ``aux``): the
-    peaks and the sum of squared deflections."""
+def accumulate(stages, W, i, count):
+    """The running metrics with the mesh state of step ``i``'s start (rows ``aux``): the
+    peaks and the sum of squared deflections; where ``count`` (the events not located,
+    else :func:`.events.switch` counts them), the impacts and contact losses from the
+    contact's change since the last step (row ``prev``)."""
     ns = len(stages)
     X, M = _rows(ns), _metrics(ns)
+    later = 1.0 if i > 0 else 0.0
     for s in range(ns):
         for ln in range(LANES):
             _peak(stages, W, s, ln)
             d = W[_at(X.aux + s, ln)]
             W[_at(X.metric + M.dte_rms + s, ln)] += d * d
+    if count:
+        for s in range(ns):
+            for ln in range(LANES):
+                now, before = W[_at(X.aux + 2 * ns + s, ln)], W[_at(X.prev + s, ln)]
+                lost = 1.0 if before != 0.0 and now == 0.0 else 0.0
+                closed = 1.0 if before == 0.0 and now != 0.0 else 0.0
+                W[_at(X.metric + M.losses + s, ln)] += later * lost
+                W[_at(X.metric + M.impacts + s, ln)] += later * closed
+                W[_at(X.prev + s, ln)] = now
 
 
 @njit(**OPTIONS)

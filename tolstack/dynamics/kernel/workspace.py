@@ -25,7 +25,7 @@ _state_size = njit(inline="always", **OPTIONS)(L.state_size)
 
 Rows = namedtuple(
     "Rows",
-    "state stage_input slope slope_sum aux p r metric stiff torque friction runout excite "
+    "state stage_input slope slope_sum aux p r metric prev stiff torque friction runout excite "
     "step clock start mode edge edge_start event fourier state_size",
 )
 
@@ -39,7 +39,8 @@ def _rows(n):
       stages' slopes so far;
     - ``aux``, per stage the mesh deflection, force and contact of the stage (3n rows);
     - ``p``, the parameters; ``r``, the reciprocal inertias and masses; ``metric``, the
-      running metrics;
+      running metrics; per stage the contact at the previous step (``prev``, to count
+      the impacts and losses where the events are not located);
     - per stage its mesh stiffness (``stiff``, the constant and Fourier models); per
       shaft its torque; per rotation the smoothed sign ``tanh(w / w_s)`` of its speed
       (``friction``, the smoothed law only); per stage its runout terms ``w, dw, v, dv``
@@ -67,7 +68,8 @@ def _rows(n):
     p = aux + 3 * n
     r = p + _parameters(n).size
     metric = r + _dof(n)  # reciprocals: 2n + 2 inertias, 2n masses
-    stiff = metric + _metrics(n).size
+    prev = metric + _metrics(n).size
+    stiff = prev + n
     torque = stiff + n
     friction = torque + n + 1
     runout = friction + _rotations(n)
@@ -89,6 +91,7 @@ def _rows(n):
         p,
         r,
         metric,
+        prev,
         stiff,
         torque,
         friction,

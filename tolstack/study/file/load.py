@@ -71,7 +71,7 @@ def load_study(path) -> Study:
     run = subtable(
         doc.get("run", {}),
         "run",
-        ("chunk", "step", "step_tolerance", "allow_large", "backend"),
+        ("chunk", "step", "step_tolerance", "allow_large", "backend", "locate_events"),
         errors,
     )
     allow_large = run.get("allow_large", False)
@@ -82,6 +82,11 @@ def load_study(path) -> Study:
     backend = run.get("backend", "cpu")
     if not isinstance(backend, str) or backend not in BACKENDS:
         errors.add("run.backend", backend, f"must be one of {', '.join(BACKENDS)}")
+    locate_events = run.get("locate_events", False)
+    if not isinstance(locate_events, bool):
+        errors.add("run.locate_events", locate_events, "must be true or false")
+    elif locate_events and backend == "cuda":
+        errors.add("run.locate_events", locate_events, 'needs backend = "cpu" (the GPU does not)')
     outputs = subtable(doc.get("outputs", {}), "outputs", ("traces", "trace_realizations"), errors)
     traces = errors.listof("outputs.traces", outputs.get("traces", []), 'channels, e.g. ["theta5"]')
     known = trace_channels(train.stages)
@@ -111,6 +116,7 @@ def load_study(path) -> Study:
         step=step,
         step_tolerance=step_tolerance,
         backend=backend,
+        locate_events=locate_events is True,
         traces=tuple(traces),
         trace_realizations=trace_realizations,
         analyses=analyses,
