@@ -5,15 +5,21 @@ counts and the peak mesh forces and deflections, with the events located inside 
 (``ts.simulate(..., locate_events=True)``), and the counts without; and the default
 study's pulse at its step against a quarter of it."""
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import tolstack as ts
 from tests import reference_model as ref
+from tests.cuda_cases import STUDY
+from tolstack.dynamics.kernel_run import check_events
+from tolstack.dynamics.stepcheck import describe
 from tolstack.results import storage
-from tolstack.study.file.load import load_study
+from tolstack.study.file.load import StudyError, load_study
+from tolstack.study.runner import run_study
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -235,3 +241,62 @@ def test_the_default_study_at_its_step_holds_to_a_quarter_of_it():
         n, f = f"impacts{s}", f"force_peak{s}"
         assert coarse[n].values.mean() == pytest.approx(fine[n].values.mean(), rel=0.05), n
         np.testing.assert_allclose(coarse[f].values, fine[f].values, rtol=2e-3, err_msg=f)
+
+
+def test_locate_events_is_refused_unless_a_bool_the_cpu_runs():
+    with pytest.raises(ValueError, match=r"`locate_events`.*'yes'"):
+        ts.simulate(TRAIN, EXPERIMENT, GAPS, locate_events="yes")
+    with pytest.raises(ValueError, match=r"`locate_events` = True: the CUDA backend does not"):
+        check_events("locate_events", True, "cuda")
+    assert check_events("locate_events", True, "cpu") is True
+
+
+def test_the_study_file_reads_locate_events_into_its_digest(tmp_path):
+    path = tmp_path / "study.toml"
+    digests = []
+    for line in ("", "locate_events = false", "locate_events = true"):
+        path.write_text(STUDY.format(backend=line))
+        study = load_study(path)
+        digests.append(study.digest)
+        assert study.locate_events is (line == "locate_events = true")
+    assert digests[0] != digests[2]  # located events change the numbers: not reused
+    for line, rule in (
+        ('locate_events = "yes"', r"run\.locate_events.*'yes'.*must be true or false"),
+        ('locate_events = true\nbackend = "cuda"', r"run\.locate_events.*True.*backend = \"cpu\""),
+    ):
+        path.write_text(STUDY.format(backend=line))
+        with pytest.raises(StudyError, match=rule):
+            load_study(path)
+
+
+def test_a_study_with_located_events_runs_them_and_its_check_says_so(tmp_path):
+    # the tiny study at step = "auto" with the events located: every chunk's numbers are
+    # ts.simulate's with locate_events=True at the checked step, and the manifest's check
+    # and the report's paragraph say the events were located
+    path = tmp_path / "study.toml"
+    path.write_text(STUDY.format(backend='step = "auto"\nlocate_events = true'))
+    study = load_study(path)
+    run_study(study, tmp_path / "out", progress=False)
+    manifest = json.loads((tmp_path / "out" / storage.MANIFEST).read_text())
+    check = manifest["step_check"]["pulse"]
+    assert check["located"] is True
+    assert "the mesh events located inside it" in describe("pulse", check)
+    samples = study.samples()
+    spec = study.experiment("pulse")
+    direct, plain = (
+        ts.simulate(
+            study.train_for(samples),
+            spec.experiment,
+            storage.half_gaps(samples),
+            gap_position=study.gap_positions(spec, samples),
+            dt=manifest["dt"]["pulse"],
+            channels=(),
+            locate_events=located,
+        )
+        for located in (True, False)
+    )
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    table = table.loc["pulse"].sort_index()
+    for metric in ("impacts1", "contact_losses2", "force_peak1", "dte_peak2", "dte_rms1"):
+        np.testing.assert_array_equal(table[metric].to_numpy(), direct[metric].values, metric)
+    assert not np.array_equal(plain.force_peak1.values, direct.force_peak1.values)
