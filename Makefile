@@ -32,6 +32,7 @@ bench: $(STAMP)
 	cd benchmarks && ../$(BIN)/python dynamics.py
 	cd benchmarks && ../$(BIN)/python runout_ab.py
 	cd benchmarks && ../$(BIN)/python friction.py
+	cd benchmarks && ../$(BIN)/python events.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check tolstack tests studies benchmarks

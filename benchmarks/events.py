@@ -8,8 +8,8 @@ A is the kernel before events were located, kept verbatim as a yardstick in
 kernel without the events located (``locate_events=False``, the default), C today's
 with them, each on one chunk of ``LANES`` of the default study's sampled realizations
 through its pulse at the study's checked step. Pairs of calls A, B and C back to back,
-the order turning each pair; printed: each side's seconds, each pair's ratios A/B and
-A/C (above 1: the second is faster) and whether B's traces and metrics are A's bit for
+the order turning each pair; printed: each side's seconds, each pair's ratios B/A and
+C/A (above 1: the second is slower) and whether B's traces and metrics are A's bit for
 bit. Then what the located events buy on that chunk over the whole 15 s pulse: the mean
 impact counts and the peak mesh forces at the step against a quarter of it, without and
 with them; and the three-stage study's start-up step as ``step = "auto"`` chooses it,

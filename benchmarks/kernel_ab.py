@@ -1,7 +1,8 @@
 """A kernel change measured against the kernel as it is, in one process and one thread.
 
-Copy any of ``tolstack/dynamics/kernel/{ensemble,friction,mesh,excitation}.py`` into a folder
-(the layout is shared with the Python side, so it stays), edit the copies, and run::
+Copy any of the jitted ``tolstack/dynamics/kernel`` modules (``ensemble.py`` and those of
+``HELPERS``) into a folder (the layout is shared with the Python side, so it stays),
+edit the copies, and run::
 
     .venv/bin/python benchmarks/kernel_ab.py FOLDER [--experiment startup] [--pairs 7]
 
@@ -23,6 +24,7 @@ bit).
 import argparse
 import importlib
 import importlib.util
+import re
 import sys
 import time
 from pathlib import Path
@@ -37,20 +39,35 @@ from tolstack.study.file.load import load_study
 ROOT = Path(__file__).resolve().parent.parent
 KERNEL = ROOT / "tolstack" / "dynamics" / "kernel"
 DT = 5e-4 / 77  # s, the default study's checked step: 77 steps an output interval
-HELPERS = ("workspace", "excitation", "friction", "mesh")  # the jitted modules ensemble.py imports
+# the jitted modules ensemble.py imports, each after those it imports
+HELPERS = ("workspace", "excitation", "friction", "mesh", "events", "record", "equations")
+IMPORT = re.compile(r"from tolstack\.dynamics\.kernel\.(\w+) import")
 
 
 def variant(copies: Path):
     """The kernel module compiled from ``tolstack/dynamics/kernel``, the modules in
-    ``copies`` replaced."""
+    ``copies`` replaced, and compiled again every module the ensemble reaches that
+    imports one so replaced or compiled again, so that a copy reaches every caller."""
     replaced = {p.stem for p in copies.glob("*.py")}
     unknown = replaced - {"ensemble", *HELPERS}
     if unknown:
         raise SystemExit(f"{copies}: {sorted(unknown)}: only {['ensemble', *HELPERS]} can vary")
-    order = [m for m in HELPERS if m in replaced]
+    paths = {
+        name: copies / f"{name}.py" if name in replaced else KERNEL / f"{name}.py"
+        for name in [*HELPERS, "ensemble"]
+    }
+    imports = {name: set(IMPORT.findall(path.read_text())) for name, path in paths.items()}
+    reached, todo = set(), ["ensemble"]
+    while todo:
+        for other in imports[todo.pop()] & set(HELPERS) - reached:
+            reached.add(other)
+            todo.append(other)
+    order = []
+    for name in HELPERS:  # each after those it imports
+        if name in reached and (name in replaced or imports[name] & set(order)):
+            order.append(name)
     for name in [*order, "ensemble"]:
-        path = copies / f"{name}.py" if name in replaced else KERNEL / f"{name}.py"
-        source = path.read_text().replace("cache=True", "cache=False")
+        source = paths[name].read_text().replace("cache=True", "cache=False")
         source = source.replace('"cache": True', '"cache": False')
         for other in order:
             source = source.replace(
@@ -58,9 +75,9 @@ def variant(copies: Path):
             )
         spec = importlib.util.spec_from_loader(f"tolstack.dynamics.kernel.b_{name}", loader=None)
         module = importlib.util.module_from_spec(spec)
-        module.__file__ = str(path)
+        module.__file__ = str(paths[name])
         sys.modules[spec.name] = module
-        exec(compile(source, str(path), "exec"), module.__dict__)
+        exec(compile(source, str(paths[name]), "exec"), module.__dict__)
     return sys.modules["tolstack.dynamics.kernel.b_ensemble"]
 
 

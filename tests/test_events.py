@@ -218,7 +218,7 @@ def test_the_default_study_at_its_step_holds_to_a_quarter_of_it():
     # the goal on the reference drive's pulse (one chunk of the default study's
     # 16 sampled gap sets, 15 s) at the study's step, 6.49 us = 0.9 x its limit, against
     # a quarter of it: mean impacts of each stage within 5 % (measured -4.6 % and 0.0 %),
-    # every peak force within 0.2 % (0.096 %). Without the events located the same
+    # every peak force within 0.2 % (0.089 %). Without the events located the same
     # chunk moves by -18.7 %, -11 % and 0.54 %
     study = load_study(ROOT / "studies" / "tolerance.toml")
     samples = study.samples().iloc[len(study.cases) :][:16]
@@ -259,6 +259,7 @@ def test_the_study_file_reads_locate_events_into_its_digest(tmp_path):
         study = load_study(path)
         digests.append(study.digest)
         assert study.locate_events is (line == "locate_events = true")
+    assert digests[0] == digests[1]  # the default, bit for bit: its results reused
     assert digests[0] != digests[2]  # located events change the numbers: not reused
     for line, rule in (
         ('locate_events = "yes"', r"run\.locate_events.*'yes'.*must be true or false"),

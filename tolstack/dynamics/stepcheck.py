@@ -212,6 +212,7 @@ def auto_steps(cases, tolerance: float = TOLERANCE, located: bool = False) -> li
     or not. Each check's ``seconds`` is the wall time from the start until its last run
     finished (the runs of all the experiments share the threads)."""
     tolerance = check.between("tolerance", tolerance, 0.0, 1.0)
+    check.instance("located", located, bool)
     for train, experiment, half_gaps, *_ in cases:
         checked_gaps(train, experiment, half_gaps)
     started = time.perf_counter()

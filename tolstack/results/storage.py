@@ -341,15 +341,21 @@ def simulation_digest(doc: dict) -> str:
     """The sha256 of what a study's simulations depend on: the parsed study file without
     its ``[analyses]`` table and ``[[operating]]`` cases (specs, classes, costs, cases:
     they change the decisions and the class runs, whose own digests follow them, not the
-    study's realizations) and its ``[run] backend``, so that an edit there, or of a
-    comment, reuses the results folder's realizations. A drive with runout adds
+    study's realizations), its ``[run] backend`` and a ``locate_events = false`` (the
+    default), so that an edit there, or of a comment, reuses the results folder's
+    realizations. A drive with runout adds
     :data:`RUNOUT_DYNAMICS`: its realizations simulated before the gap followed the gears'
     runout are not reused."""
     simulated = {k: v for k, v in doc.items() if k not in ("analyses", "operating")}
-    if isinstance(simulated.get("run"), dict) and "backend" in simulated["run"]:
+    if isinstance(simulated.get("run"), dict):
         # where the ensemble runs changes its numbers by round-off at most: a CPU run's
-        # chunks serve a CUDA run of the same study and the other way round
-        simulated["run"] = {k: v for k, v in simulated["run"].items() if k != "backend"}
+        # chunks serve a CUDA run of the same study and the other way round; and
+        # `locate_events = false` is the default's kernel, bit for bit
+        simulated["run"] = {
+            k: v
+            for k, v in simulated["run"].items()
+            if k != "backend" and not (k == "locate_events" and v is False)
+        }
     drive = doc.get("drive") if isinstance(doc.get("drive"), dict) else {}
     stages = drive.get("stages") if isinstance(drive.get("stages"), list) else []
     runouts = [s.get("runout") for s in stages if isinstance(s, dict)]

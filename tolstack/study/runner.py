@@ -326,6 +326,7 @@ def _run(study, out, manifest, client, scheduler, progress, steps=None) -> dict:
             "realizations_run": ran,
             "scheduler": scheduler or "local",
             "backend": study.backend,
+            "locate_events": study.locate_events,
             "host": platform.node(),
         }
     )

@@ -15,7 +15,7 @@ What is shared with the CPU kernel, and what is not:
   compiles a CPU ``njit`` function called from a CUDA function for the GPU); the
   Fourier coefficients are computed on the host by :func:`.mesh.fourier_coefficients`
   itself;
-- the map of channels to the values output is the CPU kernel's (:func:`.ensemble._row`);
+- the map of channels to the values output is the CPU kernel's (:func:`.record.row`);
 - the right-hand side's sums, the RK4 stages, the running metrics and the output
   step's checks are written twice, here one realization at a time and in
   :mod:`.ensemble` sixteen lanes at a time, since the CPU's layout is what makes it
@@ -26,7 +26,7 @@ What is shared with the CPU kernel, and what is not:
 A change to the model ports in a few lines: a new parameter block of
 :func:`.layout.parameters` is read here by its name, ``p[P.name + k, i]``; a new scalar
 law in :mod:`.mesh` (or :mod:`.friction`) is compiled for the GPU as the others below,
-``_law = _on_the_gpu(law)``, and called where :func:`.ensemble.rhs` calls it;
+``_law = _on_the_gpu(law)``, and called where :func:`.equations.rhs` calls it;
 tests/cuda_cases.py then holds the two kernels together with the new terms switched on.
 
 Each stage count compiles a kernel of its own (:func:`kernel`), in which the layout's
@@ -112,7 +112,7 @@ def sources(stages, channels):
     """Where each channel code of :func:`.layout.channels` is read at an output step: an
     index ``k >= 0`` of the state, or ``-1 - k`` for row ``k`` of the mesh state
     (deflections, forces, contacts), from the CPU kernel's own map of channels to its
-    workspace rows (:func:`.ensemble._row`)."""
+    workspace rows (:func:`.record.row`)."""
     X = _rows(len(stages))
     found = []
     for c in channels:
@@ -150,7 +150,8 @@ def kernel(stages):
         inverse_step,
     ):
         """``dX/dt`` at ``x`` into ``slope`` and each mesh's deflection, force and
-        contact into ``aux``: the equations of :func:`.ensemble.rhs`, in its order;
+        contact into ``aux``: the equations of :func:`.equations.rhs` (events not
+        located), in its order;
         ``eccentric`` whether the gears' runout enters, ``inverse_step`` ``1 / h`` [1/s]
         for the law of the step."""
         torque_motor = drive == L.MOTOR_TORQUE

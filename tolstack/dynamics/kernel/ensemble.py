@@ -51,7 +51,7 @@ from tolstack.dynamics.kernel.workspace import (
 )
 
 MAX_PIECES = 16  # rounds of pieces a step is split into, at most (docs/model.md §2, "Events")
-SUBSTEPS = 4  # pieces a step at least, in an impact's wake (WAKE in .events)
+SUBSTEPS = 4  # pieces a step at least, in a flank event's wake (WAKE in .events)
 TO_EVENT, TRY, IDLE = 0.0, 1.0, 2.0  # what a lane's piece of a round is
 
 # The classical RK4 tableau as data: the nodes c_1..c_4; its only non-zero a_ij are
@@ -200,7 +200,8 @@ def _piece(
     from its time ``clock`` in its mode, then the right-hand side and the edges at its
     end: a piece of a step split at an event (:func:`_pieces`). The peaks take the mesh
     state at both ends, so that a force that jumps at an event counts on both sides.
-    Whether a lane may have left its mode in it (:func:`.events.edges`)."""
+    Returns :func:`.events.edges`' pair: whether a lane may have left its mode in it,
+    and whether a peak may lie inside it."""
     X = _rows(len(stages))
     dead_zone = backlash_model == L.BACKLASH_DEAD_ZONE
     rectangular = mesh_model == L.MESH_RECTANGULAR

@@ -3,8 +3,8 @@
 Equations (paper eqs. 1-8 for n = 2, in general docs/model.md §2): with rotations
 numbered as in :mod:`.layout`, stage ``s`` joining pinion ``p = 2s - 1`` and wheel
 ``w = 2s``, its mesh deflection ``delta_s = rb_p theta_p - rb_w theta_w - y_p + y_w``,
-mesh force ``F_s`` from the force laws of :mod:`tolstack.dynamics.kernel.mesh` in the
-mesh's mode (:mod:`.events`), and shaft ``j`` twisting
+mesh force ``F_s`` from the force laws of :mod:`tolstack.dynamics.kernel.mesh` (in the
+mesh's mode where the events are located, :mod:`.events`), and shaft ``j`` twisting
 ``T_j = k_j (theta_{2j-2} - theta_{2j-1}) + c_j (omega_{2j-2} - omega_{2j-1})``::
 
     m_p y_p'' = -ky_p y_p - cy_p y_p' + F_s        J_p th_p'' =  T_s     - rb_p F_s - Tf_p

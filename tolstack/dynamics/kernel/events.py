@@ -69,10 +69,12 @@ def deflection(stages, W, row, s, ln):
 def edges(stages, W, eccentric, dead_zone, rectangular):
     """Every stage's edge functions at the state (rows ``state``; the runout rows of
     its right-hand side's evaluation where ``eccentric``) into rows ``edge``, the ones
-    they replace into ``edge_start`` (the start of the step just made); whether any
-    lane may have left its mode in that step by the bound of :func:`_near`, in the same
-    loop (an integer count: a float sum is not reordered without fast-math, and the
-    loop would not vectorise)."""
+    they replace into ``edge_start`` (the start of the step just made). Returns whether
+    any lane may have left its mode in that step by the bound of :func:`_near`, in the
+    same loop (an integer count: a float sum is not reordered without fast-math, and the
+    loop would not vectorise), and whether a peak of the mesh force or deflection may
+    lie inside it (:func:`_force_edges`; the rectangular stiffness without runout only,
+    for :func:`.record.refine`)."""
     ns = len(stages)
     X, P = _rows(ns), _parameters(ns)
     dof = _dof(ns)
@@ -174,7 +176,7 @@ def initial_modes(stages, W):
             # held (no events)
             closed = W[_at(X.p + P.b + s, ln)] == 0.0
             W[_at(X.mode + s, ln)] = 1.0 if W[_at(e, ln)] > 0.0 or closed else 0.0
-            W[_at(X.mode + ns + s, ln)] = 1.0 if W[_at(e + 2, ln)] > 0.0 else 0.0
+            W[_at(X.mode + ns + s, ln)] = 1.0 if W[_at(e + 2, ln)] > 0.0 and not closed else 0.0
             u = W[_at(e + 4, ln)] / TURN
             cell = math.floor(u)
             double = u - cell < W[_at(X.p + P.share + s, ln)]

@@ -1,7 +1,8 @@
 """What a chunk keeps of its run: the running metrics at every step and at every event,
 and the channels at output steps, with each lane's check (the layouts of
-:mod:`.layout`; impacts and contact losses are counted where they happen, at the
-located events of :func:`.events.switch`)."""
+:mod:`.layout`; impacts and contact losses are counted where they happen: at the
+located events of :func:`.events.switch`, or where the events are not located, from
+the contact's change between steps, :func:`accumulate`)."""
 
 import math
 

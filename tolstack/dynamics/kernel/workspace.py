@@ -51,9 +51,9 @@ def _rows(n):
       (``start``, ``8n + 4`` rows); per stage its mode, the drive flank's and the back
       flank's contact flags, the double-contact flag and its mesh period's index
       (``mode``, 4n rows); per stage its edge functions and their rates at the end of
-      the step and at its start (``edge``, ``edge_start``, 6n rows each); per lane the
+      the step and at its start (``edge``, ``edge_start``, ``EDGES n`` rows each); per lane the
       fraction of its step or piece at which it leaves its mode, which edge it crosses,
-      the time left to the end of the step [s], the steps left in an impact's wake
+      the time left to the end of the step [s], the steps left in an event's wake
       and what its piece of a round of pieces is (``event``, 5 rows);
     - the Fourier coefficients ``a_s, b_s`` of each stage (``2 n n_harmonics`` rows
       from ``fourier``).

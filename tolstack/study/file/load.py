@@ -86,7 +86,11 @@ def load_study(path) -> Study:
     if not isinstance(locate_events, bool):
         errors.add("run.locate_events", locate_events, "must be true or false")
     elif locate_events and backend == "cuda":
-        errors.add("run.locate_events", locate_events, 'needs backend = "cpu" (the GPU does not)')
+        errors.add(
+            "run.locate_events",
+            locate_events,
+            'needs backend = "cpu" (the CUDA kernel does not locate the events)',
+        )
     outputs = subtable(doc.get("outputs", {}), "outputs", ("traces", "trace_realizations"), errors)
     traces = errors.listof("outputs.traces", outputs.get("traces", []), 'channels, e.g. ["theta5"]')
     known = trace_channels(train.stages)
