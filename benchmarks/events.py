@@ -21,19 +21,23 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-from kernel_ab import DT, LOCATED, ROOT, Yardstick, kernel_arguments, run_chunk, variant
+from kernel_ab import (
+    DT,
+    LOCATED,
+    ROOT,
+    Yardstick,
+    bit_for_bit,
+    kernel_arguments,
+    pairs_of_calls,
+    variant,
+    with_switch,
+)
 
-import tolstack as ts
 from tolstack.dynamics.kernel import ensemble
 from tolstack.dynamics.stepcheck import auto_steps
 from tolstack.results import storage
 from tolstack.study.file.load import load_study
-from tolstack.study.runner import spec_gate
-
-
-def located(arguments):
-    """The same kernel arguments with the events located."""
-    return (*arguments[:LOCATED], (1,), *arguments[LOCATED + 1 :])
+from tolstack.study.runner import compute_chunk, spec_gate
 
 
 def timing(duration: float, pairs: int) -> None:
@@ -41,17 +45,8 @@ def timing(duration: float, pairs: int) -> None:
     arguments = kernel_arguments("pulse", duration)
     yardstick = Yardstick(variant(Path(__file__).resolve().parent / "unlocated"), (LOCATED,))
     sides = {"A": (yardstick, arguments), "B": (ensemble, arguments)}
-    sides["C"] = (ensemble, located(arguments))
-    for module, given in sides.values():
-        run_chunk(module, given)  # compile or load from the cache
-    seconds = {name: [] for name in sides}
-    outputs = {}
-    for pair in range(pairs):
-        order = list(sides)[pair % 3 :] + list(sides)[: pair % 3]
-        for name in order:
-            module, given = sides[name]
-            elapsed, outputs[name] = run_chunk(module, given)
-            seconds[name].append(elapsed)
+    sides["C"] = (ensemble, with_switch(arguments, LOCATED))
+    _, seconds, outputs = pairs_of_calls(sides, pairs)
     steps = ensemble.LANES * arguments[-6]  # n_steps
     print(f"default study's pulse, {duration:g} s at {DT * 1e6:.3f} µs, one chunk, one thread:")
     for name, s in seconds.items():
@@ -63,9 +58,7 @@ def timing(duration: float, pairs: int) -> None:
             f"  {other}/A per pair: " + " ".join(f"{x:.3f}" for x in ratios),
             f"(median {np.median(ratios):.3f})",
         )
-    traces, metrics, status = zip(outputs["A"], outputs["B"], strict=True)
-    same = all(np.array_equal(a, b, equal_nan=True) for a, b in (traces, metrics))
-    same &= np.array_equal(*status)
+    same = bit_for_bit(outputs["A"], outputs["B"])
     print(f"  B's traces, metrics and status are A's bit for bit: {same}")
 
 
@@ -74,17 +67,10 @@ def convergence() -> None:
     quarter of it, the events located or not."""
     study = load_study(ROOT / "studies" / "tolerance.toml")
     samples = study.samples().iloc[len(study.cases) :][: ensemble.LANES]
-    spec = study.experiment("pulse")
-    inputs = (study.train_for(samples), spec.experiment, storage.half_gaps(samples))
-    position = study.gap_positions(spec, samples)
     print(f"default study's pulse, 15 s, one chunk: step {DT * 1e6:.3f} µs against a quarter")
     for flag in (False, True):
-        coarse, fine = (
-            ts.simulate(
-                *inputs, gap_position=position, dt=dt, channels=(), locate_events=flag
-            ).to_dataframe()
-            for dt in (DT, DT / 4)
-        )
+        chosen = dataclasses.replace(study, locate_events=flag)
+        coarse, fine = (compute_chunk(chosen, samples, "pulse", dt)[0] for dt in (DT, DT / 4))
         moved = [
             f"impacts{s} {coarse[f'impacts{s}'].mean() / fine[f'impacts{s}'].mean() - 1:+.1%}"
             for s in (1, 2)

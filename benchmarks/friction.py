@@ -32,7 +32,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from kernel_ab import ECCENTRIC, LOCATED, Yardstick, recorded_arguments, run_chunk, variant
+from kernel_ab import (
+    ECCENTRIC,
+    LOCATED,
+    Yardstick,
+    bit_for_bit,
+    pairs_of_calls,
+    recorded_arguments,
+    run_chunk,
+    variant,
+)
 
 from tolstack.dynamics.kernel import ensemble
 from tolstack.dynamics.stepcheck import auto_step
@@ -67,23 +76,12 @@ def compare(label, yardstick, new, old_side, new_side, full_steps, pairs=PAIRS, 
         "yardstick": (yardstick, recorded_arguments(*old_side)),
         "step law": (new, recorded_arguments(*new_side)),
     }
-    for module, a in calls.values():
-        run_chunk(module, a)  # compiled (or loaded) before the timing
-    seconds = {name: [] for name in calls}
-    for pair in range(pairs):
-        for name, (module, a) in sorted(calls.items(), reverse=pair % 2 == 1):
-            seconds[name].append(run_chunk(module, a)[0])
+    _, seconds, _ = pairs_of_calls(calls, pairs)
     ratio = np.median(np.array(seconds["yardstick"]) / np.array(seconds["step law"]))
     # the smoothed law, asked for, runs today's code: the yardstick's numbers bit for bit
+    smoothed = calls["yardstick"][1]
     same = (
-        [
-            np.array_equal(a, b, equal_nan=True)
-            for a, b in zip(
-                run_chunk(yardstick, calls["yardstick"][1])[1],
-                run_chunk(new, calls["yardstick"][1])[1],
-                strict=True,
-            )
-        ]
+        bit_for_bit(run_chunk(yardstick, smoothed)[1], run_chunk(new, smoothed)[1])
         if check
         else None
     )
@@ -96,7 +94,7 @@ def compare(label, yardstick, new, old_side, new_side, full_steps, pairs=PAIRS, 
         + ", step law "
         + " ".join(f"{s:.3f}" for s in seconds["step law"])
         + f"; yardstick / step law {ratio:.3f} (median of {pairs})"
-        + ("" if same is None else f"; smoothed law identical to the yardstick: {all(same)}")
+        + ("" if same is None else f"; smoothed law identical to the yardstick: {same}")
     )
 
 

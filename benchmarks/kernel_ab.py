@@ -143,6 +143,34 @@ def run_chunk(module, arguments) -> tuple[float, list]:
     return time.perf_counter() - start, outputs
 
 
+def pairs_of_calls(sides: dict, pairs: int) -> tuple[dict, dict, dict]:
+    """:func:`run_chunk` of each side (``sides``: name -> ``(module, arguments)``) once,
+    which compiles it or loads it from the cache, then ``pairs`` rounds of one call of
+    each back to back, the order turning each round: by side, the seconds of its first
+    call, those of every call of the rounds, and its outputs."""
+    first = {name: run_chunk(*side)[0] for name, side in sides.items()}
+    seconds, outputs = {name: [] for name in sides}, {}
+    names = list(sides)
+    for pair in range(pairs):
+        turn = pair % len(names)
+        for name in names[turn:] + names[:turn]:
+            elapsed, outputs[name] = run_chunk(*sides[name])
+            seconds[name].append(elapsed)
+    return first, seconds, outputs
+
+
+def bit_for_bit(a, b) -> bool:
+    """Whether two :func:`run_chunk` outputs (traces, metrics, status) are the same bit
+    for bit."""
+    return all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b, strict=True))
+
+
+def with_switch(arguments, position: int) -> tuple:
+    """The kernel ``arguments`` with the switch at ``position`` (``ECCENTRIC``,
+    ``LOCATED``) on: ``(1,)``."""
+    return (*arguments[:position], (1,), *arguments[position + 1 :])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -155,17 +183,10 @@ def main():
     parser.add_argument("--pairs", type=int, default=5)
     args = parser.parse_args()
     arguments = kernel_arguments(args.experiment, args.duration)
-    sides = {"A": ensemble, "B": variant(args.folder)}
-    for name, module in sides.items():
-        start = time.perf_counter()
-        run_chunk(module, arguments)
-        print(f"{name}: first call (compile or cache, one run) {time.perf_counter() - start:.1f} s")
-    seconds = {name: [] for name in sides}
-    outputs = {}
-    for pair in range(args.pairs):
-        for name, module in sorted(sides.items(), reverse=pair % 2 == 1):
-            elapsed, outputs[name] = run_chunk(module, arguments)
-            seconds[name].append(elapsed)
+    sides = {"A": (ensemble, arguments), "B": (variant(args.folder), arguments)}
+    first, seconds, outputs = pairs_of_calls(sides, args.pairs)
+    for name, elapsed in first.items():
+        print(f"{name}: first call (compile or cache, one run) {elapsed:.1f} s")
     steps = ensemble.LANES * arguments[-6]  # n_steps
     for name, s in seconds.items():
         print(

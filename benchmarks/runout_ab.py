@@ -21,7 +21,17 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from kernel_ab import ECCENTRIC, LOCATED, ROOT, Yardstick, kernel_arguments, run_chunk, variant
+from kernel_ab import (
+    ECCENTRIC,
+    LOCATED,
+    ROOT,
+    Yardstick,
+    bit_for_bit,
+    kernel_arguments,
+    pairs_of_calls,
+    variant,
+    with_switch,
+)
 
 from tolstack.dynamics.kernel import ensemble
 from tolstack.dynamics.kernel import layout as L
@@ -66,7 +76,7 @@ def eccentric(arguments):
     params[:, P.phase : P.phase + gears] = phases
     # the kernel's half-gaps are the cycle's means: widened by the swing, none jams
     params[:, P.b : P.b + len(stages)] += 2.0 * ECCENTRICITY * np.sin(alpha)
-    return (*arguments[:2], params, *arguments[3:ECCENTRIC], (1,), *arguments[ECCENTRIC + 1 :])
+    return with_switch((*arguments[:2], params, *arguments[3:]), ECCENTRIC)
 
 
 def main():
@@ -82,16 +92,7 @@ def main():
         "B": (ensemble, arguments),
         "C": (ensemble, eccentric(arguments)),
     }
-    for module, given in sides.values():
-        run_chunk(module, given)  # compile or load from the cache
-    seconds = {name: [] for name in sides}
-    outputs = {}
-    for pair in range(args.pairs):
-        order = list(sides)[pair % 3 :] + list(sides)[: pair % 3]
-        for name in order:
-            module, given = sides[name]
-            elapsed, outputs[name] = run_chunk(module, given)
-            seconds[name].append(elapsed)
+    _, seconds, outputs = pairs_of_calls(sides, args.pairs)
     steps = ensemble.LANES * arguments[-6]  # n_steps
     for name, s in seconds.items():
         rate = steps / np.median(s) / 1e6
@@ -102,9 +103,7 @@ def main():
             f"A/{other} per pair: " + " ".join(f"{x:.3f}" for x in ratios),
             f"(median {np.median(ratios):.3f})",
         )
-    traces, metrics, status = zip(outputs["A"], outputs["B"], strict=True)
-    same = all(np.array_equal(a, b, equal_nan=True) for a, b in (traces, metrics))
-    same &= np.array_equal(*status)
+    same = bit_for_bit(outputs["A"], outputs["B"])
     print(f"B's traces, metrics and status are A's bit for bit: {same}")
 
 

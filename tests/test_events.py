@@ -5,6 +5,7 @@ counts and the peak mesh forces and deflections, with the events located inside 
 (``ts.simulate(..., locate_events=True)``), and the counts without; and the default
 study's pulse at its step against a quarter of it."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from tolstack.dynamics.kernel_run import check_events
 from tolstack.dynamics.stepcheck import describe
 from tolstack.results import storage
 from tolstack.study.file.load import StudyError, load_study
-from tolstack.study.runner import run_study
+from tolstack.study.runner import compute_chunk, run_study
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -219,28 +220,17 @@ def test_the_default_study_at_its_step_holds_to_a_quarter_of_it():
     # 16 sampled gap sets, 15 s) at the study's step, 6.49 us = 0.9 x its limit, against
     # a quarter of it: mean impacts of each stage within 5 % (measured -4.6 % and 0.0 %),
     # every peak force within 0.2 % (0.089 %). Without the events located the same
-    # chunk moves by -18.7 %, -11 % and 0.54 %
+    # chunk moves by -18.7 %, -11.2 % and 0.54 %
     study = load_study(ROOT / "studies" / "tolerance.toml")
+    located = dataclasses.replace(study, locate_events=True)
     samples = study.samples().iloc[len(study.cases) :][:16]
-    spec = study.experiment("pulse")
-    step = spec.experiment.output_dt / 77  # the study's checked step
-    coarse, fine = (
-        ts.simulate(
-            study.train_for(samples),
-            spec.experiment,
-            storage.half_gaps(samples),
-            gap_position=study.gap_positions(spec, samples),
-            dt=dt,
-            channels=(),
-            locate_events=True,
-        )
-        for dt in (step, step / 4)
-    )
+    step = study.experiment("pulse").experiment.output_dt / 77  # the study's checked step
+    coarse, fine = (compute_chunk(located, samples, "pulse", dt)[0] for dt in (step, step / 4))
     for s in (1, 2):
-        assert fine[f"impacts{s}"].values.mean() > 1
+        assert fine[f"impacts{s}"].mean() > 1
         n, f = f"impacts{s}", f"force_peak{s}"
-        assert coarse[n].values.mean() == pytest.approx(fine[n].values.mean(), rel=0.05), n
-        np.testing.assert_allclose(coarse[f].values, fine[f].values, rtol=2e-3, err_msg=f)
+        assert coarse[n].mean() == pytest.approx(fine[n].mean(), rel=0.05), n
+        np.testing.assert_allclose(coarse[f], fine[f], rtol=2e-3, err_msg=f)
 
 
 def test_locate_events_is_refused_unless_a_bool_the_cpu_runs():
