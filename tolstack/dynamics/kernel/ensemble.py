@@ -132,13 +132,10 @@ def _advance(stages, W, dt, keep):
     flush-to-zero mode; docs/performance.md). NaN is kept (``abs(NaN) < TINY`` is
     false) for the output step's check."""
     X = _rows(len(stages))
-    if dt > 0.0 and keep:
-        for j in range(X.state_size * LANES):
-            W[X.start * LANES + j] = W[X.state * LANES + j]
-            _advance_at(W, X, j, dt / 6.0)
-        return
     if dt > 0.0:
         for j in range(X.state_size * LANES):
+            if keep:
+                W[X.start * LANES + j] = W[X.state * LANES + j]
             _advance_at(W, X, j, dt / 6.0)
         return
     for i in range(X.state_size):

@@ -83,13 +83,13 @@ def accumulate(stages, W, i, count):
     contact's change since the last step (row ``prev``)."""
     ns = len(stages)
     X, M = _rows(ns), _metrics(ns)
-    later = 1.0 if i > 0 else 0.0
     for s in range(ns):
         for ln in range(LANES):
             _peak(stages, W, s, ln)
             d = W[_at(X.aux + s, ln)]
             W[_at(X.metric + M.dte_rms + s, ln)] += d * d
     if count:
+        later = 1.0 if i > 0 else 0.0
         for s in range(ns):
             for ln in range(LANES):
                 now, before = W[_at(X.aux + 2 * ns + s, ln)], W[_at(X.prev + s, ln)]
